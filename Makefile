@@ -1,0 +1,57 @@
+# lat-tuning workspace. `make setup` is idempotent; every other target runs it first.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+PYTHON ?= python3
+VENV := .venv
+STAMP := $(VENV)/.requirements-installed
+# DDS stays on loopback; each run gets its own domain unless one is given.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= $(shell echo $$(( (RANDOM % 100) + 1 )))
+ACTIVATE := . $(VENV)/bin/activate && . install/setup.bash
+CACHE := .cache
+# The paper's DCFP set A (Table 1), and the planner that uses it unchanged (beta = 1).
+DCFP_A := 14.9,3.38e4,1.61e6,2.34e5,8.46e3
+CFP_A := $(DCFP_A),1
+# The paper's tuned CFP for set A (Table 2), for comparison.
+CFP_A_PAPER := 19.6,4420,2.58,6.33e5,1430,1.0
+
+.PHONY: setup build tune test lint bench clean
+
+setup: $(STAMP) build
+
+$(STAMP): requirements.txt
+	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV)/bin/python -m pip install --quiet -r requirements.txt
+	touch $(STAMP)
+
+build: $(STAMP)
+	. $(VENV)/bin/activate && colcon build --event-handlers console_direct- 2>&1 \
+	  | grep -v 'byte-compiling is disabled' || true
+	test -x install/lat_sim/lib/lat_sim/evaluate
+
+$(CACHE)/synthetic/.done: | setup
+	$(ACTIVATE) && synthesize -o $(CACHE)/synthetic --seed 2025 --count 12 >/dev/null 2>&1 \
+	  || install/lat_sim/lib/lat_sim/synthesize -o $(CACHE)/synthetic --seed 2025 --count 12 >/dev/null
+	touch $@
+
+tune: setup $(CACHE)/synthetic/.done
+	@echo "Closed-loop cost J of DCFP set A on the bundled synthetic sections"
+	@echo "== planner with the DCFP itself (CFP = DCFP, beta = 1) =="
+	$(ACTIVATE) && install/lat_sim/lib/lat_sim/evaluate --prepared $(CACHE)/synthetic \
+	  --cfp $(CFP_A) --dcfp $(DCFP_A)
+	@echo "== planner with the paper's tuned CFP of set A =="
+	$(ACTIVATE) && install/lat_sim/lib/lat_sim/evaluate --prepared $(CACHE)/synthetic \
+	  --cfp $(CFP_A_PAPER) --dcfp $(DCFP_A)
+
+lint: setup
+	$(VENV)/bin/ruff check src test
+
+test: setup lint
+	$(ACTIVATE) && python -m pytest
+
+bench: setup
+	$(ACTIVATE) && python -m lat_sim.bench
+
+clean:
+	rm -rf build install log $(CACHE)

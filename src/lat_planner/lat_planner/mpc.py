@@ -1,0 +1,52 @@
+"""One planning step of the lateral MPC (paper eq. 3): condense, solve, check."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import QPSolveError
+from .qp import PlanningProblem, condense, planned_states
+from .qp_solver import SOLVED, OsqpSolver, QPSolver
+from .weights import CostFunctionParameters
+
+
+class Plan(NamedTuple):
+    """Planned inputs u_hat*_{k..k+N-1} and states x_hat_{k..k+N} of one step."""
+
+    inputs: NDArray[np.float64]  # (N,) kappa_ddot, 1/(m s^2)
+    states: NDArray[np.float64]  # (N+1, 4)
+    status: str
+    iterations: int
+    solve_time_s: float
+
+
+def plan_step(
+    problem: PlanningProblem,
+    cfp: CostFunctionParameters,
+    solver: QPSolver | None = None,
+    step: int | None = None,
+) -> Plan:
+    """Solve eq. 3 for one step; raise :class:`QPSolveError` unless it is solved.
+
+    ``step`` only names the planning step in the error message.
+    """
+    if not problem.u_min < problem.u_max:
+        raise QPSolveError(
+            "invalid bounds", step, f"u_min={problem.u_min!r} must be < u_max={problem.u_max!r}"
+        )
+    solution = (solver or OsqpSolver()).solve(condense(problem, cfp))
+    if solution.status != SOLVED:
+        raise QPSolveError(solution.status, step)
+    # The solver's box may be met only to its tolerance; clip so the plan
+    # never leaves the bounds it was asked to respect.
+    inputs = np.clip(solution.inputs, problem.u_min, problem.u_max)
+    return Plan(
+        inputs,
+        planned_states(problem, inputs),
+        solution.status,
+        solution.iterations,
+        solution.solve_time_s,
+    )

@@ -1,0 +1,170 @@
+"""Solvers for the condensed box-constrained QP, behind one small interface."""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple, Protocol
+
+import numpy as np
+import osqp
+import scipy.sparse as sparse
+from numpy.typing import NDArray
+from scipy.linalg import cho_factor, cho_solve, solve_triangular
+from scipy.optimize import lsq_linear
+
+from .qp import CondensedQP
+
+SOLVED = "solved"
+
+
+class QPSolution(NamedTuple):
+    inputs: NDArray[np.float64]
+    status: str  # SOLVED when ``inputs`` satisfy the KKT conditions
+    iterations: int
+    solve_time_s: float
+    solver_status: str = SOLVED  # what the underlying solver itself reported
+
+
+class QPSolver(Protocol):
+    def solve(self, qp: CondensedQP) -> QPSolution: ...
+
+
+# Why these settings: the planner's inputs feed a closed loop whose cost must
+# match an exact solution to 1e-6 relative, so the inputs must be exact, not
+# merely ADMM-accurate. OSQP's task here is to find the active set (which
+# inputs sit on a bound); the solution is then made exact by solving the KKT
+# system of that active set directly (`polish_active_set`). OSQP's own
+# polishing is off because it is skipped when no bound is active (printing a
+# message on stdout) and is regularised by `delta`. The tolerances are tight
+# enough that the active set is right at termination, scaling stays on (the
+# weights span 16 orders of magnitude; we also pre-scale to a unit diagonal),
+# and warm starting is off so that every solve depends on its own data only:
+# replays are then reproducible whatever was solved before.
+OSQP_SETTINGS: dict[str, float | int | bool] = {
+    "eps_abs": 1e-9,
+    "eps_rel": 1e-9,
+    "eps_prim_inf": 1e-12,
+    "eps_dual_inf": 1e-12,
+    "max_iter": 20_000,
+    "polishing": False,
+    "warm_starting": False,
+    "scaling": 10,
+    "adaptive_rho": True,
+    "verbose": False,
+}
+
+# OSQP outcomes whose iterate is close enough to try the exact active-set step.
+POLISHABLE_STATUSES = (SOLVED, "solved inaccurate", "maximum iterations reached")
+
+# Relative tolerance of the KKT checks of the exact active-set solution.
+KKT_TOLERANCE = 1e-9
+
+
+def polish_active_set(
+    qp: CondensedQP, initial: NDArray[np.float64], max_changes: int | None = None
+) -> NDArray[np.float64] | None:
+    """The exact minimiser of ``u' H u + 2 g' u`` on the box, from a close guess.
+
+    Fixes the inputs the guess puts on a bound, solves the remaining ones from
+    the reduced KKT system (Cholesky), and checks the KKT conditions: free
+    inputs inside the box, bound inputs pushed outwards by the gradient. A
+    violated condition moves that input between the sets (primal-dual active
+    set step) and the system is solved again. Returns None if no consistent
+    active set is found within ``max_changes`` rounds.
+    """
+    n = qp.gradient.shape[0]
+    lower, upper = qp.lower, qp.upper
+    span = np.where(np.isfinite(upper - lower), upper - lower, 1.0)
+    at_lower = np.isfinite(lower) & (initial <= lower + 1e-7 * span)
+    at_upper = np.isfinite(upper) & (initial >= upper - 1e-7 * span)
+    for _ in range(max_changes if max_changes is not None else 2 * n + 2):
+        free = ~(at_lower | at_upper)
+        u = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
+        if free.any():
+            rhs = -(qp.gradient[free] + qp.hessian[np.ix_(free, ~free)] @ u[~free])
+            factor = cho_factor(qp.hessian[np.ix_(free, free)])
+            u[free] = cho_solve(factor, rhs)
+        gradient = qp.hessian @ u + qp.gradient  # half the gradient of the objective
+        # Scale of the rounding error of that gradient, entry by entry.
+        grad_scale = np.abs(qp.hessian) @ np.abs(u) + np.abs(qp.gradient)
+        slack = KKT_TOLERANCE * span
+        leaves_low = free & (u < lower - slack)
+        leaves_high = free & (u > upper + slack)
+        releases_low = at_lower & (gradient < -KKT_TOLERANCE * grad_scale)
+        releases_high = at_upper & (gradient > KKT_TOLERANCE * grad_scale)
+        if not (leaves_low.any() or leaves_high.any() or releases_low.any() or releases_high.any()):
+            return np.clip(u, lower, upper)
+        at_lower = (at_lower & ~releases_low) | leaves_low
+        at_upper = (at_upper & ~releases_high) | leaves_high
+    return None
+
+
+def bounded_least_squares(qp: CondensedQP) -> NDArray[np.float64]:
+    """The box QP as ``min ||L' u + L^-1 g||^2`` (``H = L L'``), solved by BVLS."""
+    factor = np.linalg.cholesky(qp.hessian)
+    target = -solve_triangular(factor, qp.gradient, lower=True)
+    result = lsq_linear(
+        factor.T, target, bounds=(qp.lower, qp.upper), method="bvls", tol=1e-15, lsmr_tol=None
+    )
+    return np.asarray(result.x, dtype=np.float64)
+
+
+class OsqpSolver:
+    """OSQP on the Jacobi-scaled QP, then the exact active-set solution.
+
+    OSQP solves ``min 1/2 y' P y + q' y``, ``l <= y <= u`` with ``u = s * y``,
+    ``s = 1 / sqrt(diag H)``, ``P = 2 S H S``, ``q = 2 S g``.
+    """
+
+    def __init__(self, **settings: float | int | bool) -> None:
+        self.settings = {**OSQP_SETTINGS, **settings}
+
+    def solve(self, qp: CondensedQP) -> QPSolution:
+        n = qp.gradient.shape[0]
+        scale = 1.0 / np.sqrt(np.diag(qp.hessian))
+        scaled_hessian = qp.hessian * scale[:, None] * scale[None, :]
+        # Keep every upper-triangular entry (also exact zeros) so the pattern
+        # is the same for every problem of this size.
+        rows, cols = np.triu_indices(n)
+        order = np.lexsort((rows, cols))
+        rows, cols = rows[order], cols[order]
+        hessian = sparse.csc_matrix((2.0 * scaled_hessian[rows, cols], (rows, cols)), shape=(n, n))
+        start = time.perf_counter()
+        solver = osqp.OSQP()
+        solver.setup(
+            hessian,
+            2.0 * scale * qp.gradient,
+            sparse.identity(n, format="csc"),
+            qp.lower / scale,
+            qp.upper / scale,
+            **self.settings,
+        )
+        result = solver.solve(raise_error=False)
+        osqp_status = str(result.info.status)
+        status = osqp_status
+        inputs = np.asarray(result.x, dtype=np.float64) * scale
+        # On badly conditioned problems (weights far apart) ADMM may stop at
+        # its iteration limit close to, but not at, the optimum; the exact
+        # active-set step decides: only a KKT-verified point counts as solved.
+        if osqp_status in POLISHABLE_STATUSES and np.all(np.isfinite(inputs)):
+            exact = polish_active_set(qp, inputs)
+            if exact is None:
+                # The active-set step can cycle when most inputs saturate
+                # (bang-bang plans); bounded least squares on the Cholesky
+                # factor is exact there, and the KKT check runs on its answer.
+                exact = polish_active_set(qp, bounded_least_squares(qp))
+            if exact is not None:
+                inputs, status = exact, SOLVED
+            elif osqp_status == SOLVED:
+                status = "solved, but no KKT point near the solution"
+        elapsed = time.perf_counter() - start
+        return QPSolution(inputs, status, int(result.info.iter), elapsed, osqp_status)
+
+
+class DenseUnconstrainedSolver:
+    """Exact solution ``u = -H^-1 g`` of the QP without bounds (for checks)."""
+
+    def solve(self, qp: CondensedQP) -> QPSolution:
+        start = time.perf_counter()
+        inputs = np.linalg.solve(qp.hessian, -qp.gradient)
+        return QPSolution(inputs, SOLVED, 0, time.perf_counter() - start)

@@ -1,0 +1,1 @@
+"""Executables of the lat_sim package (installed to ``lib/lat_sim``)."""

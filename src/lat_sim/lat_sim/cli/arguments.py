@@ -1,0 +1,53 @@
+"""Argument parsing shared by the executables: one clear stderr line on bad input."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import NoReturn
+
+from lat_planner.errors import ParameterError
+from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are a single line on stderr, exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def fail(prog: str, message: str, status: int = 1) -> NoReturn:
+    """Print ``prog: error: message`` as one line on stderr and exit."""
+    sys.stderr.write(f"{prog}: error: {' '.join(str(message).split())}\n")
+    raise SystemExit(status)
+
+
+def _floats(text: str, option: str, count: int, names: str) -> list[float]:
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != count:
+        raise argparse.ArgumentTypeError(
+            f"{option} needs {count} comma-separated numbers {names}, got {len(parts)}: {text!r}"
+        )
+    try:
+        return [float(p) for p in parts]
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{option}: not a number in {text!r} ({err})") from err
+
+
+def cfp_argument(text: str) -> CostFunctionParameters:
+    """``W_D,W_THETA,W_KAPPA,W_KAPPA_DOT,W_KAPPA_DDOT,BETA`` to a validated CFP."""
+    values = _floats(text, "--cfp", 6, "W_D,W_THETA,W_KAPPA,W_KAPPA_DOT,W_KAPPA_DDOT,BETA")
+    try:
+        return CostFunctionParameters.from_sequence(values)
+    except ParameterError as err:
+        raise argparse.ArgumentTypeError(f"--cfp: {err}") from err
+
+
+def dcfp_argument(text: str) -> DesiredCostFunctionParameters:
+    """``W_D,W_THETA,W_KAPPA,W_KAPPA_DOT,W_KAPPA_DDOT`` to a validated DCFP."""
+    values = _floats(text, "--dcfp", 5, "W_D,W_THETA,W_KAPPA,W_KAPPA_DOT,W_KAPPA_DDOT")
+    try:
+        return DesiredCostFunctionParameters.from_sequence(values)
+    except ParameterError as err:
+        raise argparse.ArgumentTypeError(f"--dcfp: {err}") from err

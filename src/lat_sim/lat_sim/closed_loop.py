@@ -1,0 +1,80 @@
+"""The closed loop of one section (paper eq. 7 and 12), reference form.
+
+At every step k the planner solves eq. 3 against the lane estimated at k,
+from the simulated state switched to that lane (eq. 10); the first planned
+input drives the simulation along the true centreline (eq. 1 with the true
+disturbance).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from lat_planner.errors import QPSolveError
+from lat_planner.mpc import Plan, plan_step
+from lat_planner.qp import PlanningProblem
+from lat_planner.qp_solver import QPSolver
+from lat_planner.vehicle_model import discrete_model
+from lat_planner.weights import CostFunctionParameters
+from numpy.typing import NDArray
+
+from .errors import EvaluationError
+from .reference_switch import planner_initial_state
+from .section import PreparedSection
+
+
+class ClosedLoopResult(NamedTuple):
+    """Simulated states x_0..x_{M-1}, applied inputs u*_0..u*_{M-2}, desired states."""
+
+    states: NDArray[np.float64]  # (M, 4)
+    inputs: NDArray[np.float64]  # (M-1,)
+    desired: NDArray[np.float64]  # (M, 4)
+
+
+def planning_problem(
+    section: PreparedSection, k: int, sim_state: NDArray[np.float64]
+) -> PlanningProblem:
+    """The planner's horizon data at step k of a section, from the simulated state."""
+    return PlanningProblem(
+        speeds_mps=section.v_plan[k],
+        reference=section.ref_plan[k],
+        initial_state=planner_initial_state(sim_state, float(section.delta_d[k])),
+        sample_time_s=section.ts,
+        u_min=section.u_min,
+        u_max=section.u_max,
+    )
+
+
+def simulate_step(
+    section: PreparedSection, k: int, sim_state: NDArray[np.float64], u: float
+) -> NDArray[np.float64]:
+    """x_{k+1} = A_k x_k + B_k u*_k + D_k z_true_k with v = v_sim[k] (eq. 12)."""
+    model = discrete_model(section.v_sim[k], section.ts)
+    return model.A @ sim_state + model.B * u + model.D * section.ref_true[k, 0]
+
+
+def simulate_section(
+    section: PreparedSection,
+    cfp: CostFunctionParameters,
+    solver: QPSolver | None = None,
+    plans: list[Plan] | None = None,
+) -> ClosedLoopResult:
+    """Run the closed loop over all M rows; append every plan to ``plans`` if given."""
+    m = section.steps
+    states = np.empty((m, 4))
+    inputs = np.empty(m - 1)
+    states[0] = section.x0
+    for k in range(m - 1):
+        problem = planning_problem(section, k, states[k])
+        try:
+            plan = plan_step(problem, cfp, solver, step=k)
+        except QPSolveError as err:
+            raise EvaluationError(
+                f"section {section.name!r}, step {k} (t={section.t[k]:.3f} s): {err}"
+            ) from err
+        if plans is not None:
+            plans.append(plan)
+        inputs[k] = plan.inputs[0]
+        states[k + 1] = simulate_step(section, k, states[k], inputs[k])
+    return ClosedLoopResult(states, inputs, section.desired_states())

@@ -1,0 +1,203 @@
+"""Prepared sections: the exchangeable ``.npz`` of DESIGN section 3.
+
+One file per continuous section of M rows (k = 0..M-1) and horizon N:
+
+==========  ============  =====================================================
+array       shape         meaning
+==========  ============  =====================================================
+t           (M,)          time of each row, s (bag time), strictly increasing
+v_plan      (M, N)        planned speeds of horizon steps k..k+N-1, m/s, > 0
+ref_plan    (M, N+1, 3)   estimated [theta_ref, kappa_ref, kappa_dot_ref] at
+                          the planned positions, tau = 0..N
+delta_d     (M,)          reference switch offset (eq. 11), m
+v_sim       (M,)          speed of the simulation step k -> k+1, m/s, > 0
+ref_true    (M, 3)        true [theta, kappa, kappa_dot] at the vehicle
+x0          (4,)          initial simulated state [d, theta, kappa, kappa_dot]
+ts          ()            sample time, s, > 0
+u_min       ()            lower bound of kappa_ddot, 1/(m s^2) (may be -inf)
+u_max       ()            upper bound of kappa_ddot, 1/(m s^2) (may be +inf)
+==========  ============  =====================================================
+"""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import SectionFormatError
+
+ARRAY_NAMES = (
+    "t",
+    "v_plan",
+    "ref_plan",
+    "delta_d",
+    "v_sim",
+    "ref_true",
+    "x0",
+    "ts",
+    "u_min",
+    "u_max",
+)
+
+
+@dataclass(frozen=True)
+class PreparedSection:
+    """One continuous section, validated (see the module docstring for the arrays)."""
+
+    name: str
+    t: NDArray[np.float64]
+    v_plan: NDArray[np.float64]
+    ref_plan: NDArray[np.float64]
+    delta_d: NDArray[np.float64]
+    v_sim: NDArray[np.float64]
+    ref_true: NDArray[np.float64]
+    x0: NDArray[np.float64]
+    ts: float
+    u_min: float
+    u_max: float
+    source: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        validate_arrays({n: getattr(self, n) for n in ARRAY_NAMES}, self.source or self.name)
+
+    @property
+    def steps(self) -> int:
+        """M, the number of rows."""
+        return int(self.t.shape[0])
+
+    @property
+    def horizon_steps(self) -> int:
+        """N, the planning horizon."""
+        return int(self.v_plan.shape[1])
+
+    def desired_states(self) -> NDArray[np.float64]:
+        """x_des_k = [0, theta, kappa, kappa_dot] of the true centreline, (M, 4)."""
+        desired = np.zeros((self.steps, 4))
+        desired[:, 1:] = self.ref_true
+        return desired
+
+    def arrays(self) -> dict[str, NDArray[np.float64]]:
+        return {n: np.asarray(getattr(self, n), dtype=np.float64) for n in ARRAY_NAMES}
+
+
+def _first_bad_index(mask: NDArray[np.bool_]) -> str:
+    index = tuple(int(i) for i in np.argwhere(mask)[0])
+    return str(index[0]) if len(index) == 1 else str(index)
+
+
+def validate_arrays(arrays: dict[str, NDArray[np.float64]], where: str) -> None:
+    """Check shapes, finiteness and ranges; the error names file, array and first bad index."""
+
+    def fail(name: str, problem: str) -> SectionFormatError:
+        return SectionFormatError(f"{where}: array '{name}' {problem}")
+
+    for name in ARRAY_NAMES:
+        if name not in arrays:
+            raise fail(name, "is missing")
+    shapes = {n: np.shape(arrays[n]) for n in ARRAY_NAMES}
+    if len(shapes["t"]) != 1:
+        raise fail("t", f"must have shape (M,), has {shapes['t']}")
+    m = shapes["t"][0]
+    if m < 2:
+        raise fail("t", f"must have at least 2 rows (one simulation step), has {m}")
+    if len(shapes["v_plan"]) != 2 or shapes["v_plan"][0] != m or shapes["v_plan"][1] < 1:
+        raise fail("v_plan", f"must have shape (M={m}, N) with N >= 1, has {shapes['v_plan']}")
+    n = shapes["v_plan"][1]
+    expected = {
+        "ref_plan": (m, n + 1, 3),
+        "delta_d": (m,),
+        "v_sim": (m,),
+        "ref_true": (m, 3),
+        "x0": (4,),
+        "ts": (),
+        "u_min": (),
+        "u_max": (),
+    }
+    for name, shape in expected.items():
+        if shapes[name] != shape:
+            raise fail(name, f"must have shape {shape} (M={m}, N={n}), has {shapes[name]}")
+    for name in ARRAY_NAMES:
+        value = np.asarray(arrays[name])
+        if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
+            raise fail(name, f"must be real numbers, has dtype {value.dtype}")
+        if name in ("u_min", "u_max"):
+            bad = np.isnan(value)
+            what = "is NaN"
+        else:
+            bad = ~np.isfinite(value)
+            what = "is not finite (NaN or inf)"
+        if np.any(bad):
+            index = "" if value.ndim == 0 else f" at index {_first_bad_index(np.atleast_1d(bad))}"
+            raise fail(name, f"{what}{index}")
+    for name in ("v_plan", "v_sim"):
+        bad = np.asarray(arrays[name]) <= 0.0
+        if np.any(bad):
+            index = _first_bad_index(bad)
+            value = np.asarray(arrays[name])[tuple(int(i) for i in np.argwhere(bad)[0])]
+            raise fail(name, f"must be > 0 (speed, m/s), is {value!r} at index {index}")
+    if not float(arrays["ts"]) > 0.0:
+        raise fail("ts", f"must be > 0 (sample time, s), is {float(arrays['ts'])!r}")
+    if not float(arrays["u_min"]) < float(arrays["u_max"]):
+        raise SectionFormatError(
+            f"{where}: arrays 'u_min' < 'u_max' required, have "
+            f"u_min={float(arrays['u_min'])!r}, u_max={float(arrays['u_max'])!r}"
+        )
+    steps = np.diff(np.asarray(arrays["t"], dtype=np.float64))
+    if np.any(steps <= 0.0):
+        raise fail(
+            "t", f"must be strictly increasing, is not at index {int(np.argmax(steps <= 0.0)) + 1}"
+        )
+
+
+def load_section(path: str | Path) -> PreparedSection:
+    """Read and validate one prepared-section ``.npz``."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: np.asarray(data[name]) for name in ARRAY_NAMES if name in data.files}
+    except FileNotFoundError as err:
+        raise SectionFormatError(f"{path}: no such file") from err
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise SectionFormatError(f"{path}: not a readable .npz file ({err})") from err
+    validate_arrays(arrays, str(path))
+    return PreparedSection(
+        name=path.stem,
+        source=str(path),
+        **{n: np.asarray(arrays[n], dtype=np.float64) for n in ARRAY_NAMES[:7]},
+        ts=float(arrays["ts"]),
+        u_min=float(arrays["u_min"]),
+        u_max=float(arrays["u_max"]),
+    )
+
+
+def save_section(section: PreparedSection, path: str | Path) -> Path:
+    """Write ``section`` as an uncompressed ``.npz`` with the arrays of DESIGN section 3."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **section.arrays())
+    return path
+
+
+def section_paths(path: str | Path) -> list[Path]:
+    """The ``.npz`` files of ``path``: the file itself, or a directory's, sorted by name."""
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(path.glob("*.npz"))
+        if not files:
+            raise SectionFormatError(f"{path}: directory holds no .npz prepared sections")
+        return files
+    if not path.exists():
+        raise SectionFormatError(f"{path}: no such file or directory")
+    return [path]
+
+
+def load_sections(paths: str | Path | Iterable[str | Path]) -> list[PreparedSection]:
+    """Load every section under one or more files or directories."""
+    if isinstance(paths, (str, Path)):
+        paths = [paths]
+    return [load_section(p) for given in paths for p in section_paths(given)]

@@ -1,0 +1,28 @@
+from setuptools import find_packages, setup
+
+package_name = "lat_sim"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="lat-tuning maintainers",
+    maintainer_email="maintainers@lat-tuning.dev",
+    description=(
+        "Closed-loop simulation, data preparation and offline evaluators of the lateral planner."
+    ),
+    license="MIT",
+    entry_points={
+        "console_scripts": [
+            "lat_sim = lat_sim.cli.main:main",
+            "evaluate = lat_sim.cli.evaluate:main",
+            "synthesize = lat_sim.cli.synthesize:main",
+        ],
+    },
+)

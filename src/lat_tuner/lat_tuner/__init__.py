@@ -1,0 +1,1 @@
+"""Automatic tuning of the lateral planner's cost weights (paper eq. 7)."""
