@@ -7,7 +7,7 @@ STAMP := $(VENV)/.requirements-installed
 # DDS stays on loopback; each run gets its own domain unless one is given.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell echo $$(( (RANDOM % 100) + 1 )))
-ACTIVATE := . $(VENV)/bin/activate && . install/setup.bash
+ACTIVATE := . $(VENV)/bin/activate && . install/setup.sh
 CACHE := .cache
 # The paper's DCFP set A (Table 1), and the planner that uses it unchanged (beta = 1).
 DCFP_A := 14.9,3.38e4,1.61e6,2.34e5,8.46e3
@@ -31,8 +31,8 @@ build: $(STAMP)
 	test -x install/lat_sim/lib/lat_sim/evaluate
 
 $(CACHE)/synthetic/.done: | setup
-	$(ACTIVATE) && synthesize -o $(CACHE)/synthetic --seed 2025 --count 12 >/dev/null 2>&1 \
-	  || install/lat_sim/lib/lat_sim/synthesize -o $(CACHE)/synthetic --seed 2025 --count 12 >/dev/null
+	$(ACTIVATE) && install/lat_sim/lib/lat_sim/synthesize -o $(CACHE)/synthetic \
+	  --seed 2025 --count 12 >/dev/null
 	touch $@
 
 tune: setup $(CACHE)/synthetic/.done

@@ -139,7 +139,7 @@ def validate_arrays(arrays: dict[str, NDArray[np.float64]], where: str) -> None:
         if np.any(bad):
             index = _first_bad_index(bad)
             value = np.asarray(arrays[name])[tuple(int(i) for i in np.argwhere(bad)[0])]
-            raise fail(name, f"must be > 0 (speed, m/s), is {value!r} at index {index}")
+            raise fail(name, f"must be > 0 (speed, m/s), is {float(value)!r} at index {index}")
     if not float(arrays["ts"]) > 0.0:
         raise fail("ts", f"must be > 0 (sample time, s), is {float(arrays['ts'])!r}")
     if not float(arrays["u_min"]) < float(arrays["u_max"]):

@@ -1,0 +1,109 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lat_sim.errors import SectionFormatError
+from lat_sim.section import ARRAY_NAMES, load_section, load_sections, save_section
+from lat_sim.synthetic import LaneEstimateNoise, Road, SpeedProfile, synthetic_section
+
+
+def good_arrays() -> dict[str, np.ndarray]:
+    road = Road.from_segments([(2000.0, 0.0, 0.0)])
+    section = synthetic_section("s", road, SpeedProfile(20.0), 12, horizon_steps=5)
+    return section.arrays()
+
+
+def write(tmp_path: Path, arrays: dict[str, np.ndarray], name: str = "bad.npz") -> Path:
+    path = tmp_path / name
+    np.savez(path, **arrays)
+    return path
+
+
+def test_round_trip_keeps_every_array(tmp_path: Path) -> None:
+    road = Road.from_segments([(500.0, 0.0, 0.002), (2000.0, 0.002, 0.002)])
+    section = synthetic_section(
+        "round", road, SpeedProfile(22.0, 1.0), 40, noise=LaneEstimateNoise(), seed=3
+    )
+    loaded = load_section(save_section(section, tmp_path / "round.npz"))
+    assert loaded.name == "round"
+    for name in ARRAY_NAMES:
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(section, name))
+    with np.load(tmp_path / "round.npz") as data:
+        assert set(data.files) == set(ARRAY_NAMES)
+
+
+def test_directory_is_loaded_sorted_by_name(tmp_path: Path) -> None:
+    arrays = good_arrays()
+    for name in ("b.npz", "a.npz", "c.npz"):
+        write(tmp_path, arrays, name)
+    assert [s.name for s in load_sections(tmp_path)] == ["a", "b", "c"]
+
+
+def corrupt(name: str, value: object) -> dict[str, object]:
+    arrays: dict[str, object] = dict(good_arrays())
+    arrays[name] = value
+    return arrays
+
+
+def with_entry(name: str, index: tuple[int, ...], value: float) -> dict[str, object]:
+    arrays = dict(good_arrays())
+    array = arrays[name].copy()
+    array[index] = value
+    arrays[name] = array
+    return arrays
+
+
+@pytest.mark.parametrize(
+    ("arrays", "match"),
+    [
+        ({k: v for k, v in good_arrays().items() if k != "delta_d"}, "array 'delta_d' is missing"),
+        (corrupt("t", np.zeros((3, 2))), r"array 't' must have shape \(M,\)"),
+        (corrupt("t", np.zeros(1)), "array 't' must have at least 2 rows"),
+        (corrupt("v_plan", np.ones((12,))), r"array 'v_plan' must have shape \(M=12, N\)"),
+        (
+            corrupt("ref_plan", np.zeros((12, 5, 3))),
+            r"array 'ref_plan' must have shape \(12, 6, 3\)",
+        ),
+        (corrupt("x0", np.zeros(3)), r"array 'x0' must have shape \(4,\)"),
+        (corrupt("ts", np.array([0.1])), r"array 'ts' must have shape \(\)"),
+        (
+            with_entry("ref_true", (7, 1), np.nan),
+            r"array 'ref_true' is not finite .* at index \(7, 1\)",
+        ),
+        (with_entry("delta_d", (4,), np.inf), "array 'delta_d' is not finite .* at index 4"),
+        (with_entry("v_plan", (3, 2), 0.0), r"array 'v_plan' must be > 0 .* at index \(3, 2\)"),
+        (with_entry("v_sim", (5,), -1.0), "array 'v_sim' must be > 0 .*is -1.0 at index 5"),
+        (corrupt("ts", np.array(0.0)), "array 'ts' must be > 0"),
+        (corrupt("ts", np.array(np.nan)), "array 'ts' is not finite"),
+        ({**good_arrays(), "u_min": np.array(1.0), "u_max": np.array(1.0)}, "'u_min' < 'u_max'"),
+        (corrupt("u_max", np.array(np.nan)), "array 'u_max' is NaN"),
+        (with_entry("t", (6,), 0.0), "array 't' must be strictly increasing, is not at index 6"),
+        (corrupt("x0", np.array(["a", "b", "c", "d"])), "array 'x0' must be real numbers"),
+    ],
+)
+def test_invalid_section_names_file_array_and_index(
+    tmp_path: Path, arrays: dict[str, np.ndarray], match: str
+) -> None:
+    path = write(tmp_path, arrays)
+    with pytest.raises(SectionFormatError, match=match) as info:
+        load_section(path)
+    assert str(path) in str(info.value)
+
+
+def test_infinite_bounds_mean_no_bound(tmp_path: Path) -> None:
+    arrays = corrupt("u_min", np.array(-np.inf))
+    arrays["u_max"] = np.array(np.inf)
+    assert load_section(write(tmp_path, arrays)).u_max == np.inf
+
+
+def test_unreadable_and_missing_files(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.npz"
+    broken.write_bytes(b"not a zip file")
+    with pytest.raises(SectionFormatError, match=r"broken.npz: not a readable .npz file"):
+        load_section(broken)
+    with pytest.raises(SectionFormatError, match=r"missing.npz: no such file"):
+        load_sections(tmp_path / "missing.npz")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(SectionFormatError, match=r"directory holds no \.npz prepared sections"):
+        load_sections(empty)
