@@ -1,6 +1,6 @@
 # lat-tuning workspace. `make setup` is idempotent; every other target runs it first.
 SHELL := /bin/bash
-.SHELLFLAGS := -eu -o pipefail -c
+.SHELLFLAGS := -e -o pipefail -c
 PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.requirements-installed
