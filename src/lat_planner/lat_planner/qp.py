@@ -58,12 +58,19 @@ class StatePrediction(NamedTuple):
 
 
 class CondensedQP(NamedTuple):
-    """``min u' H u + 2 g' u`` subject to ``lower <= u <= upper``."""
+    """``min u' H u + 2 g' u`` subject to ``lower <= u <= upper``.
+
+    Also in square-root form ``min ||root u - target||^2`` (``H = root' root``,
+    ``g = -root' target``), which keeps twice the digits of H on badly
+    conditioned problems (weights 16 orders of magnitude apart).
+    """
 
     hessian: NDArray[np.float64]  # (N, N), symmetric positive definite
     gradient: NDArray[np.float64]  # (N,)
     lower: NDArray[np.float64]  # (N,)
     upper: NDArray[np.float64]  # (N,)
+    root: NDArray[np.float64]  # (4 (N+1) + N, N)
+    target: NDArray[np.float64]  # (4 (N+1) + N,)
 
 
 def predict_states(problem: PlanningProblem) -> StatePrediction:
@@ -88,14 +95,19 @@ def condense(problem: PlanningProblem, cfp: CostFunctionParameters) -> Condensed
     state_weights, input_weights = cfp.horizon_weights(n)
     prediction = predict_states(problem)
     error = prediction.free - problem.desired_states()
-    weighted_gain = prediction.gain * state_weights[:, :, None]
-    hessian = np.einsum("tin,tim->nm", weighted_gain, prediction.gain)
-    hessian[np.diag_indices(n)] += input_weights
-    hessian = 0.5 * (hessian + hessian.T)
-    gradient = np.einsum("tin,ti->n", weighted_gain, error)
+    root_state = np.sqrt(state_weights)
+    root = np.vstack(
+        [
+            (prediction.gain * root_state[:, :, None]).reshape(-1, n),
+            np.diag(np.sqrt(input_weights)),
+        ]
+    )
+    target = np.concatenate([-(root_state * error).ravel(), np.zeros(n)])
+    hessian = root.T @ root
+    gradient = -(root.T @ target)
     lower = np.full(n, float(problem.u_min))
     upper = np.full(n, float(problem.u_max))
-    return CondensedQP(hessian, gradient, lower, upper)
+    return CondensedQP(hessian, gradient, lower, upper, root, target)
 
 
 def planned_states(problem: PlanningProblem, inputs: NDArray[np.float64]) -> NDArray[np.float64]:

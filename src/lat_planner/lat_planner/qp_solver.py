@@ -9,7 +9,6 @@ import numpy as np
 import osqp
 import scipy.sparse as sparse
 from numpy.typing import NDArray
-from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import lsq_linear
 
 from .qp import CondensedQP
@@ -66,7 +65,8 @@ def polish_active_set(
     """The exact minimiser of ``u' H u + 2 g' u`` on the box, from a close guess.
 
     Fixes the inputs the guess puts on a bound, solves the remaining ones from
-    the reduced KKT system (Cholesky), and checks the KKT conditions: free
+    the reduced problem (least squares on the square-root form, QR-accurate
+    where H itself would lose half the digits), and checks the KKT conditions: free
     inputs inside the box, bound inputs pushed outwards by the gradient. A
     violated condition moves that input between the sets (primal-dual active
     set step) and the system is solved again. Returns None if no consistent
@@ -81,12 +81,12 @@ def polish_active_set(
         free = ~(at_lower | at_upper)
         u = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
         if free.any():
-            rhs = -(qp.gradient[free] + qp.hessian[np.ix_(free, ~free)] @ u[~free])
-            factor = cho_factor(qp.hessian[np.ix_(free, free)])
-            u[free] = cho_solve(factor, rhs)
-        gradient = qp.hessian @ u + qp.gradient  # half the gradient of the objective
+            rhs = qp.target - qp.root[:, ~free] @ u[~free]
+            u[free] = np.linalg.lstsq(qp.root[:, free], rhs, rcond=None)[0]
+        residual = qp.root @ u - qp.target
+        gradient = qp.root.T @ residual  # half the gradient of the objective
         # Scale of the rounding error of that gradient, entry by entry.
-        grad_scale = np.abs(qp.hessian) @ np.abs(u) + np.abs(qp.gradient)
+        grad_scale = np.abs(qp.root).T @ (np.abs(qp.root) @ np.abs(u) + np.abs(qp.target))
         slack = KKT_TOLERANCE * span
         leaves_low = free & (u < lower - slack)
         leaves_high = free & (u > upper + slack)
@@ -99,14 +99,15 @@ def polish_active_set(
     return None
 
 
-def bounded_least_squares(qp: CondensedQP) -> NDArray[np.float64]:
-    """The box QP as ``min ||L' u + L^-1 g||^2`` (``H = L L'``), solved by BVLS."""
-    factor = np.linalg.cholesky(qp.hessian)
-    target = -solve_triangular(factor, qp.gradient, lower=True)
+def bounded_least_squares(qp: CondensedQP) -> tuple[NDArray[np.float64], bool]:
+    """The box QP in square-root form ``min ||root u - target||^2``, solved by BVLS.
+
+    Returns the solution and whether BVLS converged (False: iteration limit).
+    """
     result = lsq_linear(
-        factor.T, target, bounds=(qp.lower, qp.upper), method="bvls", tol=1e-15, lsmr_tol=None
+        qp.root, qp.target, bounds=(qp.lower, qp.upper), method="bvls", tol=1e-15, lsmr_tol=None
     )
-    return np.asarray(result.x, dtype=np.float64)
+    return np.asarray(result.x, dtype=np.float64), bool(result.status >= 1)
 
 
 class OsqpSolver:
@@ -130,16 +131,22 @@ class OsqpSolver:
         rows, cols = rows[order], cols[order]
         hessian = sparse.csc_matrix((2.0 * scaled_hessian[rows, cols], (rows, cols)), shape=(n, n))
         start = time.perf_counter()
+        if not (np.all(np.isfinite(qp.hessian)) and np.all(np.isfinite(qp.gradient))):
+            return QPSolution(np.full(n, np.nan), "non-finite QP data", 0, 0.0, "not run")
         solver = osqp.OSQP()
-        solver.setup(
-            hessian,
-            2.0 * scale * qp.gradient,
-            sparse.identity(n, format="csc"),
-            qp.lower / scale,
-            qp.upper / scale,
-            **self.settings,
-        )
-        result = solver.solve(raise_error=False)
+        try:
+            solver.setup(
+                hessian,
+                2.0 * scale * qp.gradient,
+                sparse.identity(n, format="csc"),
+                qp.lower / scale,
+                qp.upper / scale,
+                **self.settings,
+            )
+            result = solver.solve(raise_error=False)
+        except (ValueError, osqp.OSQPException) as err:
+            status = f"OSQP setup failed: {err}"
+            return QPSolution(np.full(n, np.nan), status, 0, time.perf_counter() - start, status)
         osqp_status = str(result.info.status)
         status = osqp_status
         inputs = np.asarray(result.x, dtype=np.float64) * scale
@@ -147,12 +154,23 @@ class OsqpSolver:
         # its iteration limit close to, but not at, the optimum; the exact
         # active-set step decides: only a KKT-verified point counts as solved.
         if osqp_status in POLISHABLE_STATUSES and np.all(np.isfinite(inputs)):
-            exact = polish_active_set(qp, inputs)
+            try:
+                exact = polish_active_set(qp, inputs)
+            except np.linalg.LinAlgError:
+                exact = None
             if exact is None:
                 # The active-set step can cycle when most inputs saturate
-                # (bang-bang plans); bounded least squares on the Cholesky
-                # factor is exact there, and the KKT check runs on its answer.
-                exact = polish_active_set(qp, bounded_least_squares(qp))
+                # (bang-bang plans); bounded least squares on the square-root
+                # form is exact there, and the KKT check runs on its answer.
+                # At condition numbers near 1/eps the KKT check itself is
+                # below rounding; BVLS's own converged optimum then stands.
+                try:
+                    bvls, converged = bounded_least_squares(qp)
+                    exact = polish_active_set(qp, bvls)
+                    if exact is None and converged and np.all(np.isfinite(bvls)):
+                        exact = bvls
+                except (np.linalg.LinAlgError, ValueError):
+                    exact = None
             if exact is not None:
                 inputs, status = exact, SOLVED
             elif osqp_status == SOLVED:

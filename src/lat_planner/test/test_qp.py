@@ -122,7 +122,9 @@ def test_bounded_least_squares_matches_dense_when_no_bound_is_active(
     problem, cfp = random_problem(rng), random_cfp(rng)
     qp = condense(problem, cfp)
     dense = np.linalg.solve(qp.hessian, -qp.gradient)
-    np.testing.assert_allclose(bounded_least_squares(qp), dense, atol=1e-9 * np.abs(dense).max())
+    solution, converged = bounded_least_squares(qp)
+    assert converged
+    np.testing.assert_allclose(solution, dense, atol=1e-9 * np.abs(dense).max())
 
 
 def test_one_step_horizon_by_hand() -> None:

@@ -23,6 +23,8 @@ def closed_loop_cost(
             f"J needs M states, M desired states and M-1 inputs, got {states.shape}, "
             f"{desired.shape}, {inputs.shape}"
         )
-    error = states - desired
-    state_cost = float(np.sum(error**2 @ dcfp.state_weights()))
-    return state_cost + dcfp.w_curvature_accel * float(inputs @ inputs)
+    # Overflow shows as an infinite J, which the evaluator reports; no warnings.
+    with np.errstate(over="ignore", invalid="ignore"):
+        error = states - desired
+        state_cost = float(np.sum(error**2 @ dcfp.state_weights()))
+        return state_cost + dcfp.w_curvature_accel * float(inputs @ inputs)

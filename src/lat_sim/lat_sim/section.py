@@ -5,7 +5,7 @@ One file per continuous section of M rows (k = 0..M-1) and horizon N:
 ==========  ============  =====================================================
 array       shape         meaning
 ==========  ============  =====================================================
-t           (M,)          time of each row, s (bag time), strictly increasing
+t           (M,)          time of each row, s (bag time), spaced by ts
 v_plan      (M, N)        planned speeds of horizon steps k..k+N-1, m/s, > 0
 ref_plan    (M, N+1, 3)   estimated [theta_ref, kappa_ref, kappa_dot_ref] at
                           the planned positions, tau = 0..N
@@ -152,17 +152,28 @@ def validate_arrays(arrays: dict[str, NDArray[np.float64]], where: str) -> None:
         raise fail(
             "t", f"must be strictly increasing, is not at index {int(np.argmax(steps <= 0.0)) + 1}"
         )
+    ts = float(arrays["ts"])
+    # Rows are resampled to Ts; a spacing that disagrees means ts is wrong.
+    off = np.abs(steps - ts) > 1e-4 * ts
+    if np.any(off):
+        i = int(np.argmax(off))
+        raise fail("t", f"must be spaced by ts={ts!r} s, steps by {float(steps[i])!r} s at index {i + 1}")
 
 
 def load_section(path: str | Path) -> PreparedSection:
     """Read and validate one prepared-section ``.npz``."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise SectionFormatError(f"{path}: not an .npz archive (a single .npy array?)")
+        with data:
             arrays = {name: np.asarray(data[name]) for name in ARRAY_NAMES if name in data.files}
     except FileNotFoundError as err:
         raise SectionFormatError(f"{path}: no such file") from err
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
+    except SectionFormatError:
+        raise
+    except (OSError, ValueError, TypeError, zipfile.BadZipFile, EOFError) as err:
         raise SectionFormatError(f"{path}: not a readable .npz file ({err})") from err
     validate_arrays(arrays, str(path))
     return PreparedSection(

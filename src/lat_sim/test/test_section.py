@@ -79,6 +79,7 @@ def with_entry(name: str, index: tuple[int, ...], value: float) -> dict[str, obj
         (corrupt("u_max", np.array(np.nan)), "array 'u_max' is NaN"),
         (with_entry("t", (6,), 0.0), "array 't' must be strictly increasing, is not at index 6"),
         (corrupt("x0", np.array(["a", "b", "c", "d"])), "array 'x0' must be real numbers"),
+        (corrupt("ts", np.array(0.2)), r"array 't' must be spaced by ts=0.2 s, steps by 0.1"),
     ],
 )
 def test_invalid_section_names_file_array_and_index(
@@ -103,6 +104,11 @@ def test_unreadable_and_missing_files(tmp_path: Path) -> None:
         load_section(broken)
     with pytest.raises(SectionFormatError, match=r"missing.npz: no such file"):
         load_sections(tmp_path / "missing.npz")
+    npy = tmp_path / "array.npz"
+    with open(npy, "wb") as handle:
+        np.save(handle, np.zeros(3))
+    with pytest.raises(SectionFormatError, match=r"array.npz: not an .npz archive"):
+        load_section(npy)
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(SectionFormatError, match=r"directory holds no \.npz prepared sections"):
