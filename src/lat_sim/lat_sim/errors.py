@@ -13,3 +13,7 @@ class SectionFormatError(SimError, ValueError):
 
 class EvaluationError(SimError):
     """The closed loop of a section could not be evaluated."""
+
+
+class BagError(SimError, ValueError):
+    """A raw rosbag2 bag is missing, unreadable or breaks the raw-bag contract."""
