@@ -157,7 +157,9 @@ def validate_arrays(arrays: dict[str, NDArray[np.float64]], where: str) -> None:
     off = np.abs(steps - ts) > 1e-4 * ts
     if np.any(off):
         i = int(np.argmax(off))
-        raise fail("t", f"must be spaced by ts={ts!r} s, steps by {float(steps[i])!r} s at index {i + 1}")
+        raise fail(
+            "t", f"must be spaced by ts={ts!r} s, steps by {float(steps[i])!r} s at index {i + 1}"
+        )
 
 
 def load_section(path: str | Path) -> PreparedSection:
