@@ -22,6 +22,9 @@ setup(
         "console_scripts": [
             "lat_sim = lat_sim.cli.main:main",
             "evaluate = lat_sim.cli.evaluate:main",
+            "make_bag = lat_sim.cli.make_bag:main",
+            "make_dataset = lat_sim.cli.make_dataset:main",
+            "prepare = lat_sim.cli.prepare:main",
             "synthesize = lat_sim.cli.synthesize:main",
         ],
     },

@@ -362,6 +362,7 @@ def write_raw_bag(
     drive_or_parts: RawDrive | tuple[OdometryTrack, Sequence[LaneModel]],
     topics: BagTopics = BagTopics(),  # frozen: a shared default is safe
     storage: str = "mcap",
+    compress: bool = False,
 ) -> Path:
     """Write a raw bag (a new rosbag2 directory) and return its path.
 
@@ -376,6 +377,8 @@ def write_raw_bag(
         drive_or_parts: a RawDrive, or a pair (OdometryTrack, sequence of LaneModel).
         topics: topic and frame names.
         storage: ``"mcap"`` or ``"sqlite3"``.
+        compress: MCAP only: zstd-compressed chunks (about 4x smaller; any MCAP
+            reader decodes them).
 
     Raises:
         BagError: bad storage name, path exists, the drive breaks the contract, or writing
@@ -426,11 +429,58 @@ def write_raw_bag(
                     msg, msgtype = _lane_message(lanes[index]), LANE_MODEL_MSGTYPE
                 data = store.serialize_cdr(msg, msgtype, little_endian=True)
                 writer.write(connections[kind], stamp, data)
+        if compress:
+            if storage != "mcap":
+                raise BagError(f"compression is for MCAP bags, not {storage}")
+            for file in path.glob("*.mcap"):
+                _compress_mcap(file)
     except Exception as err:
         # Writer refuses an existing path, so whatever is there now was made by this call.
         shutil.rmtree(path, ignore_errors=True)
         raise BagError(f"{label}: {err}") from err
     return path
+
+
+def _compress_mcap(file: Path) -> None:
+    """Rewrite an MCAP file with zstd-compressed chunks (the mcap library's writer).
+
+    rosbags writes uncompressed chunks; schemas, channels, metadata records and
+    every message (log and publish time, sequence) are copied unchanged.
+    """
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType
+    from mcap.writer import Writer as McapWriter
+
+    packed = file.with_suffix(".mcap.zstd-tmp")
+    with file.open("rb") as source, packed.open("wb") as target:
+        reader = make_reader(source)
+        header, summary = reader.get_header(), reader.get_summary()
+        if summary is None:
+            raise BagError(f"{file}: no MCAP summary to compress from")
+        writer = McapWriter(target, compression=CompressionType.ZSTD)
+        writer.start(profile=header.profile, library=header.library)
+        schema_ids = {
+            sid: writer.register_schema(s.name, s.encoding, s.data)
+            for sid, s in summary.schemas.items()
+        }
+        channel_ids = {
+            cid: writer.register_channel(
+                c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0), c.metadata
+            )
+            for cid, c in summary.channels.items()
+        }
+        for record in reader.iter_metadata():
+            writer.add_metadata(record.name, record.metadata)
+        for _, channel, message in reader.iter_messages(log_time_order=False):
+            writer.add_message(
+                channel_ids[channel.id],
+                message.log_time,
+                message.data,
+                message.publish_time,
+                message.sequence,
+            )
+        writer.finish()
+    packed.replace(file)
 
 
 # --------------------------------------------------------------------------- reading raw

@@ -32,6 +32,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import make_smoothing_spline
 
+from .true_reference import CentreLine
+
 
 @dataclass(frozen=True)
 class PerceptionErrorModel:
@@ -60,21 +62,6 @@ class LaneEstimate(NamedTuple):
     points_xy: NDArray[np.float64]  # (P, 2), m
     headings_rad: NDArray[np.float64]  # (P,)
     degraded: bool
-
-
-class CentreLine(NamedTuple):
-    """A densely sampled true centreline: arc length, position and heading."""
-
-    s_m: NDArray[np.float64]
-    xy_m: NDArray[np.float64]
-    heading_rad: NDArray[np.float64]
-
-    def at(self, s: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Positions (., 2) and headings at arc lengths ``s`` (linear interpolation)."""
-        s = np.asarray(s, dtype=np.float64)
-        x = np.interp(s, self.s_m, self.xy_m[:, 0])
-        y = np.interp(s, self.s_m, self.xy_m[:, 1])
-        return np.stack([x, y], axis=-1), np.interp(s, self.s_m, self.heading_rad)
 
 
 def _ar1_step(

@@ -20,14 +20,14 @@ def planner_initial_state(sim_state: ArrayLike, delta_d: float) -> NDArray[np.fl
     return state
 
 
-def reference_switch_offset(point_xy: ArrayLike, lane_xy: ArrayLike) -> float:
-    """Delta_d (eq. 11): signed lateral offset of a point from a lane polyline.
+def project_onto_polyline(point_xy: ArrayLike, lane_xy: ArrayLike) -> tuple[float, float]:
+    """Signed lateral offset of a point from a polyline and the arc length of its foot.
 
-    ``point_xy`` is the true-centreline point at the vehicle, ``lane_xy`` the
-    (P, 2) points of the estimated lane, ordered along it. The offset is the
-    distance to the nearest point of the polyline, positive when the point
-    lies to the left of the lane's direction of travel. Beyond the ends the
-    first and last segments are extended as straight lines.
+    ``lane_xy`` is (P, 2), ordered along the lane. The offset is the distance to
+    the nearest point of the polyline, positive when the point lies to the left
+    of the lane's direction of travel; the arc length is measured from the
+    first lane point. Beyond the ends the first and last segments are extended
+    as straight lines (the arc length is then negative or beyond the end).
     """
     point = np.asarray(point_xy, dtype=np.float64)
     lane = np.asarray(lane_xy, dtype=np.float64)
@@ -45,4 +45,17 @@ def reference_switch_offset(point_xy: ArrayLike, lane_xy: ArrayLike) -> float:
     i = int(np.argmin(distance))
     rel = point - start[i]
     cross = direction[i, 0] * rel[1] - direction[i, 1] * rel[0]
-    return float(np.copysign(distance[i], cross)) if distance[i] > 0.0 else 0.0
+    offset = float(np.copysign(distance[i], cross)) if distance[i] > 0.0 else 0.0
+    segment_lengths = np.sqrt(length_sq)
+    arc = float(np.sum(segment_lengths[:i]) + fraction[i] * segment_lengths[i])
+    return offset, arc
+
+
+def reference_switch_offset(point_xy: ArrayLike, lane_xy: ArrayLike) -> float:
+    """Delta_d (eq. 11): signed lateral offset of a point from a lane polyline.
+
+    ``point_xy`` is the true-centreline point at the vehicle, ``lane_xy`` the
+    (P, 2) points of the estimated lane, ordered along it; see
+    :func:`project_onto_polyline` for the geometry (positive to the left).
+    """
+    return project_onto_polyline(point_xy, lane_xy)[0]

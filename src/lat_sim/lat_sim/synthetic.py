@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import cumulative_simpson
 
 from .section import PreparedSection
 
@@ -73,6 +74,19 @@ class Road:
         )
         ds = s - self.knots_s[index]
         return at_knots[index] + self.knots_kappa[index] * ds + slopes[index] * ds**2 / 2
+
+
+def road_positions(
+    road: Road, length_m: float, spacing_m: float = 0.25
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Arc length, positions (., 2) and heading of the road centre from s = 0, origin at 0."""
+    s = np.arange(0.0, length_m + spacing_m, spacing_m)
+    heading = road.heading(s)
+    # The heading is quadratic within a segment: Simpson integrates cos/sin of it
+    # to far below a millimetre per kilometre at this spacing.
+    x = cumulative_simpson(np.cos(heading), x=s, initial=0.0)
+    y = cumulative_simpson(np.sin(heading), x=s, initial=0.0)
+    return s, np.column_stack([x, y]), heading
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,8 @@ from typing import NamedTuple
 import numpy as np
 from filterpy.kalman import KalmanFilter, rts_smoother
 from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import cumulative_trapezoid
+from scipy.interpolate import make_smoothing_spline
 
 
 @dataclass(frozen=True)
@@ -97,3 +99,73 @@ def smooth_path_states(
     means, covariances, _, _ = kf.batch_filter(measurements, Fs=fs, Qs=qs)
     smoothed, _, _, _ = rts_smoother(means, covariances, fs, qs)
     return PathStates(smoothed[:, 0].copy(), smoothed[:, 1].copy(), smoothed[:, 2].copy())
+
+
+class CentreLine(NamedTuple):
+    """A densely sampled true centreline: arc length, position and heading."""
+
+    s_m: NDArray[np.float64]
+    xy_m: NDArray[np.float64]
+    heading_rad: NDArray[np.float64]
+
+    def at(self, s: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Positions (., 2) and headings at arc lengths ``s``.
+
+        Linear interpolation inside; beyond either end the line goes on
+        straight along the end heading (a lane seen past the recorded path).
+        """
+        s = np.asarray(s, dtype=np.float64)
+        inside = np.clip(s, self.s_m[0], self.s_m[-1])
+        x = np.interp(inside, self.s_m, self.xy_m[:, 0])
+        y = np.interp(inside, self.s_m, self.xy_m[:, 1])
+        heading = np.interp(inside, self.s_m, self.heading_rad)
+        beyond = s - inside
+        x = x + beyond * np.cos(heading)
+        y = y + beyond * np.sin(heading)
+        return np.stack([x, y], axis=-1), heading
+
+
+class DrivenPath(NamedTuple):
+    """The smoothed driven path as a function of time (the true lane centre)."""
+
+    t_s: NDArray[np.float64]  # the odometry times it was fitted on
+    centre: CentreLine  # sampled at those times
+
+    def arc_length(self, t: ArrayLike) -> NDArray[np.float64]:
+        return np.interp(np.asarray(t, dtype=np.float64), self.t_s, self.centre.s_m)
+
+    def point(self, t: ArrayLike) -> NDArray[np.float64]:
+        return self.centre.at(self.arc_length(t))[0]
+
+    def heading(self, t: ArrayLike) -> NDArray[np.float64]:
+        return self.centre.at(self.arc_length(t))[1]
+
+
+def driven_path(
+    t_s: ArrayLike, x_m: ArrayLike, y_m: ArrayLike, cutoff_hz: float = 0.5
+) -> DrivenPath:
+    """The true lane centre from the recorded positions (the driver kept to the centre).
+
+    x(t) and y(t) are each fitted by a cubic smoothing spline (scipy
+    ``make_smoothing_spline``). On samples h apart, a smoothing spline with
+    penalty lambda acts as the low-pass ``1 / (1 + lambda w^4 / h)``, so
+    ``lambda = h / (2 pi cutoff_hz)^4`` removes position noise (GNSS) above
+    ``cutoff_hz`` whatever the odometry rate, while the slower motion of lane
+    keeping passes. (Generalised cross-validation, scipy's default, costs
+    seconds per minute of data and was no better here.) The heading is the
+    direction of the fitted velocity, the arc length its integral.
+    """
+    t = np.asarray(t_s, dtype=np.float64)
+    x = np.asarray(x_m, dtype=np.float64)
+    y = np.asarray(y_m, dtype=np.float64)
+    origin = np.array([x[0], y[0]])
+    # Fit relative to the first point: GCV is scale-sensitive to large offsets.
+    lam = float(np.mean(np.diff(t))) / (2.0 * np.pi * cutoff_hz) ** 4
+    spline_x = make_smoothing_spline(t - t[0], x - origin[0], lam=lam)
+    spline_y = make_smoothing_spline(t - t[0], y - origin[1], lam=lam)
+    rel = t - t[0]
+    xy = np.column_stack([spline_x(rel), spline_y(rel)]) + origin
+    vx, vy = spline_x.derivative()(rel), spline_y.derivative()(rel)
+    heading = np.unwrap(np.arctan2(vy, vx))
+    s = cumulative_trapezoid(np.hypot(vx, vy), rel, initial=0.0)
+    return DrivenPath(t, CentreLine(s, xy, heading))

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
-from lat_sim.perception import CentreLine, PerceptionErrorModel, lane_estimates
+from lat_sim.perception import PerceptionErrorModel, lane_estimates
 from lat_sim.reference_switch import reference_switch_offset
+from lat_sim.true_reference import CentreLine
 
 
 @pytest.fixture(scope="module")

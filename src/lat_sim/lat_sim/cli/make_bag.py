@@ -1,0 +1,74 @@
+"""``lat_sim make_bag``: raw bags from synthetic roads or the real recorded drives.
+
+Examples::
+
+    make_bag synthetic -o bags/synthetic_highway --seed 1 --duration 90
+    make_bag udacity -o bags/udacity_hmb1 --source data/real/udacity_hmb1_center.csv
+    make_bag comma -o bags/comma2k19_example1 --source data/real/comma2k19_example1
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..bag_io import write_raw_bag
+from ..errors import SimError
+from ..make_bag import SyntheticDriveOptions, drive_with_perceived_lanes, synthetic_drive
+from .arguments import OneLineArgumentParser, fail
+
+PROG = "lat_sim make_bag"
+DATA = Path("data") / "real"  # the bundled real drives, relative to the workspace
+
+
+def build_parser() -> OneLineArgumentParser:
+    parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    parser.add_argument("kind", choices=("synthetic", "udacity", "comma"))
+    parser.add_argument("-o", "--output", required=True, type=Path, metavar="BAG")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    parser.add_argument("--duration", type=float, default=120.0, help="synthetic only, s")
+    parser.add_argument("--lane-rate", type=float, default=10.0, help="lane models per s")
+    parser.add_argument("--source", type=Path, help="real drive file/folder (default: data/real)")
+    parser.add_argument(
+        "--no-compress", action="store_true", help="MCAP chunks uncompressed (default zstd)"
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.duration <= 5.0:
+        fail(PROG, f"--duration must be > 5 s, got {args.duration}", 2)
+    if args.lane_rate <= 0.0:
+        fail(PROG, f"--lane-rate must be > 0, got {args.lane_rate}", 2)
+    try:
+        if args.kind == "synthetic":
+            drive, _ = synthetic_drive(
+                args.seed,
+                SyntheticDriveOptions(duration_s=args.duration, lane_rate_hz=args.lane_rate),
+            )
+        else:
+            from .. import real_drives
+
+            if args.kind == "udacity":
+                source = args.source or DATA / "udacity_hmb1_center.csv"
+                odometry = real_drives.udacity_hmb1(source)
+            else:
+                source = args.source or DATA / "comma2k19_example1"
+                odometry = real_drives.comma2k19_example1(source)
+            drive = drive_with_perceived_lanes(odometry, args.seed, lane_rate_hz=args.lane_rate)
+        path = write_raw_bag(
+            args.output,
+            drive,
+            storage=args.storage,
+            compress=args.storage == "mcap" and not args.no_compress,
+        )
+    except SimError as err:
+        fail(PROG, str(err))
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,126 @@
+"""Train/test split by whole sections with matching state distributions.
+
+The paper split its 927 s into 795 s of training and 132 s of test data "such
+that their state distributions match". Here: among seeded random assignments
+of whole sections whose test share of the duration is within tolerance of
+the target, the one with the smallest largest two-sample Kolmogorov-Smirnov
+statistic (scipy ``ks_2samp``) over the states wins. The states compared are
+the speed, the true curvature and curvature rate, and the reference switch
+offset (the lane-estimate error at the vehicle); the orientation is left out
+because its absolute value depends only on where the road points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import ks_2samp
+
+from .errors import SimError
+from .section import PreparedSection
+
+PAPER_TEST_FRACTION = 132.0 / 927.0
+STATE_COLUMNS = ("speed_mps", "curvature_1pm", "curvature_rate_1pms", "delta_d_m")
+
+
+class SplitError(SimError, ValueError):
+    """The sections cannot be split as asked."""
+
+
+class StateStatistic(NamedTuple):
+    state: str
+    ks_statistic: float
+    p_value: float
+
+
+class Split(NamedTuple):
+    train: list[PreparedSection]
+    test: list[PreparedSection]
+    statistics: list[StateStatistic]
+    train_duration_s: float
+    test_duration_s: float
+
+
+def section_states(section: PreparedSection) -> NDArray[np.float64]:
+    """(M, 4) rows of the compared states (see STATE_COLUMNS)."""
+    return np.column_stack(
+        [section.v_sim, section.ref_true[:, 1], section.ref_true[:, 2], section.delta_d]
+    )
+
+
+def duration_s(section: PreparedSection) -> float:
+    return (section.steps - 1) * section.ts
+
+
+def compare_states(
+    train: Sequence[PreparedSection], test: Sequence[PreparedSection]
+) -> list[StateStatistic]:
+    """KS statistic and p-value per state between two sets of sections."""
+    return _compare(
+        np.vstack([section_states(s) for s in train]),
+        np.vstack([section_states(s) for s in test]),
+        method="auto",
+    )
+
+
+def _compare(a: NDArray[np.float64], b: NDArray[np.float64], method: str) -> list[StateStatistic]:
+    out = []
+    for i, name in enumerate(STATE_COLUMNS):
+        result = ks_2samp(a[:, i], b[:, i], method=method)
+        out.append(StateStatistic(name, float(result.statistic), float(result.pvalue)))
+    return out
+
+
+def split_sections(
+    sections: Sequence[PreparedSection],
+    test_fraction: float = PAPER_TEST_FRACTION,
+    seed: int = 0,
+    trials: int = 400,
+    tolerance: float = 0.25,
+) -> Split:
+    """Best of ``trials`` seeded assignments (see the module docstring).
+
+    ``tolerance`` is the allowed relative deviation of the test share from
+    ``test_fraction``; if no assignment meets it, the closest share wins.
+    """
+    if len(sections) < 2:
+        raise SplitError(f"a train/test split needs at least 2 sections, got {len(sections)}")
+    if trials < 1:
+        raise SplitError(f"trials must be >= 1, got {trials}")
+    if not 0.0 < test_fraction < 1.0:
+        raise SplitError(f"test fraction must be in (0, 1), got {test_fraction}")
+    durations = np.array([duration_s(s) for s in sections])
+    total = float(durations.sum())
+    states = [section_states(s) for s in sections]
+    rng = np.random.default_rng(seed)
+    best_key: tuple[float, float] | None = None
+    is_test = np.zeros(len(sections), dtype=bool)
+    for _ in range(trials):
+        order = rng.permutation(len(sections))
+        # Fill the test set in random order up to about the target share.
+        share = np.cumsum(durations[order]) / total
+        count = np.searchsorted(share, test_fraction) + rng.integers(0, 2)
+        candidate = np.zeros(len(sections), dtype=bool)
+        candidate[order[: int(np.clip(count, 1, len(sections) - 1))]] = True
+        deviation = abs(durations[candidate].sum() / total - test_fraction) / test_fraction
+        excess = max(deviation - tolerance, 0.0)
+        if best_key is not None and excess > best_key[0]:
+            continue
+        train = np.vstack([x for x, t in zip(states, candidate, strict=True) if not t])
+        test = np.vstack([x for x, t in zip(states, candidate, strict=True) if t])
+        # The asymptotic p-value is enough to rank; only the statistic counts.
+        key = (excess, max(stat.ks_statistic for stat in _compare(train, test, "asymp")))
+        if best_key is None or key < best_key:
+            best_key, is_test = key, candidate
+    train = [s for s, t in zip(sections, is_test, strict=True) if not t]
+    test = [s for s, t in zip(sections, is_test, strict=True) if t]
+    return Split(
+        train,
+        test,
+        compare_states(train, test),
+        float(durations[~is_test].sum()),
+        float(durations[is_test].sum()),
+    )
