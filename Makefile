@@ -15,7 +15,7 @@ CFP_A := $(DCFP_A),1
 # The paper's tuned CFP for set A (Table 2), for comparison.
 CFP_A_PAPER := 19.6,4420,2.58,6.33e5,1430,1.0
 
-.PHONY: setup build tune test lint bench clean
+.PHONY: setup build tune test lint bench clean bags dataset
 
 setup: $(STAMP) build
 
@@ -52,6 +52,19 @@ test: setup lint
 
 bench: setup
 	$(ACTIVATE) && python -m lat_sim.bench
+
+# Remake the committed sample bags (deterministic: byte-identical).
+bags: setup
+	rm -rf bags/synthetic_highway bags/udacity_hmb1 bags/comma2k19_example1
+	$(ACTIVATE) && install/lat_sim/lib/lat_sim/make_bag synthetic -o bags/synthetic_highway \
+	  --seed 1 --duration 90 && \
+	  install/lat_sim/lib/lat_sim/make_bag udacity -o bags/udacity_hmb1 --seed 1 && \
+	  install/lat_sim/lib/lat_sim/make_bag comma -o bags/comma2k19_example1 --seed 2
+
+# The paper-size dataset (>= 927 s of sections, split 795/132 s) in the cache.
+dataset: setup
+	rm -rf $(CACHE)/dataset
+	$(ACTIVATE) && install/lat_sim/lib/lat_sim/make_dataset -o $(CACHE)/dataset --seed 2025
 
 clean:
 	rm -rf build install log $(CACHE)
