@@ -15,12 +15,14 @@ A camera lane model is the true lane centre seen through errors that
   in sigma (scipy ``make_smoothing_spline``) before the polyline is emitted.
 
 Default levels: offset 0.1 m, heading 2.5 mrad, curvature 1e-4 1/m,
-curvature slope 1e-6 1/m^2 (1 sigma), view range 100 m. These are the
-orders of magnitude reported for series camera lane models on highways
-(lateral offset errors of about 0.1 m near the vehicle growing to several
-decimetres at 60-80 m, heading errors of a few mrad) in lane-detection
-benchmark and ADAS evaluation literature; they are assumptions of this
-project, not measurements, and every one is a parameter.
+curvature slope 1e-6 1/m^2 (1 sigma), view range 100 m (45 m when degraded,
+about 10 % of the time). They are this project's assumptions, not
+measurements: no public recording with camera lane estimates was reachable
+(see data/real/README.md). They are chosen so that the lateral error at the
+vehicle (Delta_d) has a standard deviation of about 0.1 m, a decimetre-level
+offset being typical of camera lane-position tracking on highways, and grows
+to about 0.6 m at 100 m look-ahead, where a camera's lane polynomial is least
+certain (measured by the tests). Every level is a parameter.
 """
 
 from __future__ import annotations
