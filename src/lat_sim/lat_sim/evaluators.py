@@ -1,6 +1,8 @@
 """Evaluators of the tuning objective: the cost J of a CFP over prepared sections.
 
 ``reference``: the closed loop of :mod:`closed_loop`, OSQP at every step.
+``fast``: :mod:`fast_evaluator` (Riccati + exact active set, compiled), equal
+to the reference to 1e-6 relative in J (held by tests).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from .cost import closed_loop_cost
 from .errors import EvaluationError
 from .section import PreparedSection
 
-EVALUATORS = ("reference",)
+EVALUATORS = ("reference", "fast")
 
 
 class SectionCost(NamedTuple):
@@ -71,4 +73,8 @@ def evaluate(
     """Dispatch to the named evaluator."""
     if evaluator == "reference":
         return evaluate_reference(sections, cfp, dcfp)
+    if evaluator == "fast":
+        from .fast_evaluator import evaluate_fast  # compiled on first use
+
+        return evaluate_fast(sections, cfp, dcfp)
     raise ValueError(f"unknown evaluator {evaluator!r}; choose one of {', '.join(EVALUATORS)}")

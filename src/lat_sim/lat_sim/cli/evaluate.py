@@ -50,7 +50,8 @@ def build_parser() -> OneLineArgumentParser:
         "--evaluator",
         choices=EVALUATORS,
         default="reference",
-        help="reference: OSQP at every planning step (default)",
+        help="reference: OSQP at every planning step (default); fast: Riccati + exact "
+        "active set, compiled, equal to reference to 1e-6",
     )
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     return parser
