@@ -9,11 +9,6 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell echo $$(( (RANDOM % 100) + 1 )))
 ACTIVATE := . $(VENV)/bin/activate && . install/setup.sh
 CACHE := .cache
-# The paper's DCFP set A (Table 1), and the planner that uses it unchanged (beta = 1).
-DCFP_A := 14.9,3.38e4,1.61e6,2.34e5,8.46e3
-CFP_A := $(DCFP_A),1
-# The paper's tuned CFP for set A (Table 2), for comparison.
-CFP_A_PAPER := 19.6,4420,2.58,6.33e5,1430,1.0
 
 .PHONY: setup build tune test lint bench clean bags dataset
 
@@ -30,19 +25,12 @@ build: $(STAMP)
 	  | grep -v 'byte-compiling is disabled' || true
 	test -x install/lat_sim/lib/lat_sim/evaluate
 
-$(CACHE)/synthetic/.done: | setup
-	$(ACTIVATE) && install/lat_sim/lib/lat_sim/synthesize -o $(CACHE)/synthetic \
-	  --seed 2025 --count 12 >/dev/null
-	touch $@
-
-tune: setup $(CACHE)/synthetic/.done
-	@echo "Closed-loop cost J of DCFP set A on the bundled synthetic sections"
-	@echo "== planner with the DCFP itself (CFP = DCFP, beta = 1) =="
-	$(ACTIVATE) && install/lat_sim/lib/lat_sim/evaluate --prepared $(CACHE)/synthetic \
-	  --cfp $(CFP_A) --dcfp $(DCFP_A)
-	@echo "== planner with the paper's tuned CFP of set A =="
-	$(ACTIVATE) && install/lat_sim/lib/lat_sim/evaluate --prepared $(CACHE)/synthetic \
-	  --cfp $(CFP_A_PAPER) --dcfp $(DCFP_A)
+# The main job: tune the planner to the paper's DCFP set A on the bundled bags
+# (prepared in memory, split by whole sections) and print the train/test table.
+tune: setup
+	$(ACTIVATE) && install/lat_tuner/lib/lat_tuner/tune --data bags --dcfp A --seed 1 \
+	  --out out/tune
+	@echo "report: out/tune/report.md, planner parameters: out/tune/tuned.yaml"
 
 lint: setup
 	$(VENV)/bin/ruff check src test

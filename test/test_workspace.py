@@ -14,7 +14,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("lat_planner", "lat_sim", "lat_tuner")
-EXECUTABLES = {"lat_sim": ("lat_sim", "evaluate", "synthesize")}
+EXECUTABLES = {
+    "lat_sim": ("lat_sim", "evaluate", "synthesize", "prepare", "make_bag", "make_dataset"),
+    "lat_tuner": ("tune", "experiment"),
+}
 
 
 def ros2_run_path(package: str, executable: str) -> Path:

@@ -17,6 +17,9 @@ setup(
     description="Automatic tuning of the lateral planner cost weights from recorded drives.",
     license="MIT",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "tune = lat_tuner.cli.tune:main",
+            "experiment = lat_tuner.cli.experiment:main",
+        ],
     },
 )

@@ -51,6 +51,20 @@ PAPER_TEST_COSTS = {
     "J": (6249.8, 5806.9),
 }
 
+# Table 3's relative change column as printed (percent).
+PAPER_RELATIVE_CHANGES_PERCENT = {
+    "A": -9.18,
+    "B": -4.17,
+    "C": -15.32,
+    "D": -2.59,
+    "E": 0.86,
+    "F": 0.89,
+    "G": 1.44,
+    "H": -0.28,
+    "I": -5.83,
+    "J": -7.09,
+}
+
 SET_NAMES = tuple(_TABLE_1)
 
 

@@ -1,0 +1,86 @@
+"""Evaluators of a population of candidate CFPs: the tuner's objective.
+
+Each backend maps (P, 6) CFP rows to (P,) summed closed-loop costs J over
+the training sections (paper eq. 7: the sum over sections).
+
+- ``inprocess``: lat_sim's fast evaluator (Riccati + exact active set,
+  compiled, both cores), equal to the reference to 1e-6.
+- ``reference``: lat_sim's reference evaluator, OSQP at every step (slow;
+  for checks).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
+from lat_sim.errors import SimError
+from lat_sim.evaluators import evaluate_reference
+from lat_sim.section import PreparedSection
+from numpy.typing import NDArray
+
+from .errors import TunerError
+
+BACKENDS = ("inprocess", "reference")
+
+
+class Backend(Protocol):
+    def costs(self, cfp_rows: NDArray[np.float64]) -> NDArray[np.float64]: ...
+
+    def close(self) -> None: ...
+
+
+class InProcessBackend:
+    """The fast evaluator over all training sections, data packed once."""
+
+    def __init__(
+        self, sections: Sequence[PreparedSection], dcfp: DesiredCostFunctionParameters
+    ) -> None:
+        from lat_sim.fast_evaluator import FastEvaluator
+
+        self.evaluator = FastEvaluator.from_sections(sections)
+        self.dcfp = dcfp
+        self.steps_per_candidate = self.evaluator.total_steps
+
+    def costs(self, cfp_rows: NDArray[np.float64]) -> NDArray[np.float64]:
+        per_section = self.evaluator.evaluate_population(cfp_rows, self.dcfp)
+        return np.asarray(per_section, dtype=np.float64).sum(axis=1)
+
+    def close(self) -> None:
+        pass
+
+
+class ReferenceBackend:
+    """OSQP at every planning step; a candidate whose QP fails costs +inf."""
+
+    def __init__(
+        self, sections: Sequence[PreparedSection], dcfp: DesiredCostFunctionParameters
+    ) -> None:
+        self.sections = list(sections)
+        self.dcfp = dcfp
+        self.steps_per_candidate = sum(s.steps - 1 for s in self.sections)
+
+    def costs(self, cfp_rows: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.empty(len(cfp_rows))
+        for i, row in enumerate(cfp_rows):
+            try:
+                cfp = CostFunctionParameters(*map(float, row))
+                out[i] = evaluate_reference(self.sections, cfp, self.dcfp).total_cost
+            except SimError:
+                out[i] = np.inf
+        return out
+
+    def close(self) -> None:
+        pass
+
+
+def make_backend(
+    name: str, sections: Sequence[PreparedSection], dcfp: DesiredCostFunctionParameters
+) -> Backend:
+    if name == "inprocess":
+        return InProcessBackend(sections, dcfp)
+    if name == "reference":
+        return ReferenceBackend(sections, dcfp)
+    raise TunerError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)}")

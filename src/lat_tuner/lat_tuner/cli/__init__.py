@@ -1,0 +1,1 @@
+"""Executables of the lat_tuner package (installed to ``lib/lat_tuner``)."""

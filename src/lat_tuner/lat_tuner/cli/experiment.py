@@ -1,0 +1,118 @@
+"""``lat_tuner experiment``: the paper's protocol over DCFP sets.
+
+Each set is tuned on the training data and judged on the test data; prints
+a table like the paper's Tables 2-3 and writes experiment.md / .json.
+
+Example::
+
+    experiment --data .cache/dataset/prepared --sets A-J --seed 1 --out out/experiment
+    experiment --data bags --generate 5 --seed 1 --out out/generated
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.errors import SimError
+
+from ..data import load_tuning_data
+from ..de import STRATEGIES, DESettings
+from ..errors import TunerError
+from ..experiment import generate_dcfps, run_experiment, table_markdown
+from ..paper_sets import SET_NAMES, paper_dcfp
+from ..problem import scaled_like
+
+PROG = "lat_tuner experiment"
+
+
+def parse_sets(text: str) -> list[str]:
+    """``A-J``, ``A,C,F`` or ``all``."""
+    text = text.strip().upper()
+    if text == "ALL":
+        return list(SET_NAMES)
+    names: list[str] = []
+    for part in text.split(","):
+        if "-" in part:
+            first, last = part.split("-", 1)
+            if first not in SET_NAMES or last not in SET_NAMES:
+                raise ValueError(f"--sets: {part!r} is not a range of the sets A-J")
+            names += list(SET_NAMES[SET_NAMES.index(first) : SET_NAMES.index(last) + 1])
+        elif part in SET_NAMES:
+            names.append(part)
+        else:
+            raise ValueError(f"--sets: {part!r} is not one of the paper's sets A-J")
+    return names
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", required=True, nargs="+", type=Path, metavar="DIR_OR_BAG")
+    parser.add_argument("--sets", default="A-J", help="paper sets: A-J, A,C,F or all")
+    parser.add_argument(
+        "--generate",
+        type=int,
+        metavar="K",
+        help="instead: K sets from neutral weights x factors in [0.25, 4]",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", required=True, type=Path, metavar="DIR")
+    parser.add_argument("--maxiter", type=int, default=100)
+    parser.add_argument("--popsize", type=int, default=15)
+    parser.add_argument("--tol", type=float, default=0.01)
+    parser.add_argument("--strategy", choices=STRATEGIES, default="best1bin")
+    args = parser.parse_args(argv)
+    try:
+        settings = DESettings(
+            popsize=args.popsize, maxiter=args.maxiter, tol=args.tol, strategy=args.strategy
+        )
+        names = [] if args.generate else parse_sets(args.sets)
+        if args.generate is not None and args.generate < 1:
+            raise ValueError(f"--generate must be >= 1, got {args.generate}")
+    except (ValueError, TunerError) as err:
+        parser.error(str(err))
+    try:
+        data = load_tuning_data(args.data, seed=args.seed)
+        if args.generate:
+            sets = generate_dcfps(data.train, args.generate, args.seed)
+        else:
+            sets = [(name, paper_dcfp(name)) for name in names]
+        outcomes = run_experiment(data, sets, args.seed, settings)
+    except (TunerError, SimError) as err:
+        fail(PROG, str(err))
+    except KeyboardInterrupt:
+        fail(PROG, "interrupted", 130)
+    table = table_markdown(outcomes)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "experiment.md").write_text("# Experiment\n\n" + table + "\n")
+    records = [
+        {
+            "set": o.name,
+            "dcfp": asdict(o.dcfp),
+            "tuned_cfp": asdict(scaled_like(o.result.tuned_cfp, o.dcfp)),
+            "test_cost_dcfp_planner": o.test_dcfp_planner,
+            "test_cost_tuned_planner": o.test_tuned_planner,
+            "relative_change": o.relative_change,
+            "generations": o.result.outcome.generations,
+            "wall_time_s": o.wall_time_s,
+        }
+        for o in outcomes
+    ]
+    summary = {
+        "seed": args.seed,
+        "data": data.source,
+        "settings": asdict(settings),
+        "train_sections": len(data.train),
+        "test_sections": len(data.test),
+        "sets": records,
+    }
+    (args.out / "experiment.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,126 @@
+"""The paper's protocol (section 5): DCFP sets tuned on train, judged on test.
+
+The sets are the paper's A-J (Table 1) or ``generate_dcfps``: neutral weights
+from the inverse variances of the closed-loop errors of reasonably chosen
+planners, times seeded factors in [0.25, 4], as the paper made its sets.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from lat_planner.weights import DesiredCostFunctionParameters
+from lat_sim.closed_loop import simulate_section
+from lat_sim.evaluators import evaluate
+from lat_sim.section import PreparedSection
+from numpy.typing import NDArray
+
+from .data import TuningData
+from .de import DESettings
+from .paper_sets import PAPER_RELATIVE_CHANGES_PERCENT, paper_dcfp
+from .problem import scaled_like
+from .tune import TuneResult, tune
+
+# Planners whose closed-loop errors give the neutral weights: the paper's sets
+# spread over its Table 1 (the paper does not list the ones it used).
+NEUTRAL_PROBE_SETS = ("A", "E", "J")
+FACTOR_RANGE = (0.25, 4.0)
+
+
+class SetOutcome(NamedTuple):
+    name: str
+    dcfp: DesiredCostFunctionParameters
+    result: TuneResult
+    test_dcfp_planner: float
+    test_tuned_planner: float
+    wall_time_s: float
+
+    @property
+    def relative_change(self) -> float:
+        return (self.test_tuned_planner - self.test_dcfp_planner) / self.test_dcfp_planner
+
+
+def neutral_weights(
+    sections: Sequence[PreparedSection], probe_seconds: float = 200.0
+) -> NDArray[np.float64]:
+    """Inverse variances of the closed-loop errors of d, theta, kappa, kappa_dot and
+    of kappa_ddot, pooled over the probe planners on up to ``probe_seconds`` of data."""
+    chosen, total = [], 0.0
+    for section in sections:
+        if total >= probe_seconds:
+            break
+        chosen.append(section)
+        total += (section.steps - 1) * section.ts
+    errors, inputs = [], []
+    for name in NEUTRAL_PROBE_SETS:
+        planner = paper_dcfp(name).as_planner_parameters()
+        for section in chosen:
+            run = simulate_section(section, planner)
+            errors.append(run.states - run.desired)
+            inputs.append(run.inputs)
+    variance = np.append(np.var(np.vstack(errors), axis=0), np.var(np.concatenate(inputs)))
+    return 1.0 / variance
+
+
+def generate_dcfps(
+    sections: Sequence[PreparedSection], count: int, seed: int
+) -> list[tuple[str, DesiredCostFunctionParameters]]:
+    """``count`` DCFPs: neutral weights times seeded log-uniform factors in [0.25, 4]."""
+    neutral = neutral_weights(sections)
+    rng = np.random.default_rng(seed)
+    low, high = np.log(FACTOR_RANGE[0]), np.log(FACTOR_RANGE[1])
+    return [
+        (
+            f"G{i + 1}",
+            DesiredCostFunctionParameters(*map(float, neutral * np.exp(rng.uniform(low, high, 5)))),
+        )
+        for i in range(count)
+    ]
+
+
+def run_experiment(
+    data: TuningData,
+    sets: Sequence[tuple[str, DesiredCostFunctionParameters]],
+    seed: int,
+    settings: DESettings,
+) -> list[SetOutcome]:
+    outcomes = []
+    for name, dcfp in sets:
+        start = time.perf_counter()
+        result = tune(data.train, dcfp, seed, settings)
+        tuned = scaled_like(result.tuned_cfp, dcfp)
+        before = evaluate(data.test, dcfp.as_planner_parameters(), dcfp, "fast").total_cost
+        after = evaluate(data.test, tuned, dcfp, "fast").total_cost
+        outcomes.append(SetOutcome(name, dcfp, result, before, after, time.perf_counter() - start))
+    return outcomes
+
+
+def table_markdown(outcomes: Sequence[SetOutcome]) -> str:
+    """Tables 2 and 3 of the paper side by side, with the paper's change where known."""
+    head = (
+        "| set | w_d | w_theta | w_kappa | w_kappa_dot | w_kappa_ddot | beta | "
+        "test J, DCFP planner | test J, tuned planner | change | paper's change | time |"
+    )
+    lines = [head, "|" + "---|" * 12]
+    for o in outcomes:
+        tuned = scaled_like(o.result.tuned_cfp, o.dcfp)
+        paper = PAPER_RELATIVE_CHANGES_PERCENT.get(o.name)
+        paper_text = f"{paper:+.2f} %" if paper is not None else ""
+        lines.append(
+            f"| {o.name} | "
+            + " | ".join(f"{w:.3g}" for w in tuned.as_tuple()[:5])
+            + f" | {tuned.decay:.3f} | {o.test_dcfp_planner:.2f} | {o.test_tuned_planner:.2f} | "
+            f"{100 * o.relative_change:+.2f} % | {paper_text} | {o.wall_time_s:.1f} s |"
+        )
+    changes = [o.relative_change for o in outcomes]
+    improved = sum(c < 0 for c in changes)
+    lines += [
+        "",
+        f"Mean relative change on test: {100 * np.mean(changes):+.2f} % "
+        f"({improved} of {len(changes)} sets improved); the paper: -4.13 % (7 of 10), "
+        "2.5 h per set.",
+    ]
+    return "\n".join(lines)

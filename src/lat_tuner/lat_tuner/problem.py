@@ -1,0 +1,63 @@
+"""The paper's tuning problem (eq. 7) as a box in five search variables.
+
+w_kappa_ddot is fixed to 1 (the argmin of eq. 3 is invariant to scaling all
+weights); the other four weights are searched as log10 in [-8, 8], the decay
+beta in [0.5, 1]. The start is beta = 1 and the DCFP scaled so that its
+w_kappa_ddot is 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
+from numpy.typing import ArrayLike, NDArray
+
+VARIABLE_NAMES = (
+    "log10_w_lateral_offset",
+    "log10_w_heading",
+    "log10_w_curvature",
+    "log10_w_curvature_rate",
+    "decay",
+)
+LOG10_WEIGHT_BOUNDS = (-8.0, 8.0)
+DECAY_BOUNDS = (0.5, 1.0)
+BOUNDS = (LOG10_WEIGHT_BOUNDS,) * 4 + (DECAY_BOUNDS,)
+
+
+def cfp_rows(variables: ArrayLike) -> NDArray[np.float64]:
+    """(P, 5) search variables to (P, 6) CFP rows ``(w_d, .., w_kappa_ddot=1, beta)``."""
+    x = np.atleast_2d(np.asarray(variables, dtype=np.float64))
+    rows = np.empty((x.shape[0], 6))
+    rows[:, :4] = 10.0 ** x[:, :4]
+    rows[:, 4] = 1.0
+    rows[:, 5] = x[:, 4]
+    return rows
+
+
+def cfp_from_variables(variables: ArrayLike) -> CostFunctionParameters:
+    return CostFunctionParameters(*map(float, cfp_rows(variables)[0]))
+
+
+def initial_variables(dcfp: DesiredCostFunctionParameters) -> NDArray[np.float64]:
+    """beta = 1 and the DCFP scaled to w_kappa_ddot = 1 (clipped into the box)."""
+    weights = np.array(dcfp.as_tuple()[:4]) / dcfp.w_curvature_accel
+    with np.errstate(divide="ignore"):
+        logs = np.log10(weights)
+    logs = np.clip(np.nan_to_num(logs, neginf=LOG10_WEIGHT_BOUNDS[0]), *LOG10_WEIGHT_BOUNDS)
+    return np.append(logs, 1.0)
+
+
+def scaled_like(
+    cfp: CostFunctionParameters, dcfp: DesiredCostFunctionParameters
+) -> CostFunctionParameters:
+    """``cfp`` with all weights scaled so that w_kappa_ddot equals the DCFP's.
+
+    The paper reports tuned weights this way (Table 2) so that they compare
+    with the DCFP; the planner's behaviour does not change.
+    """
+    factor = dcfp.w_curvature_accel / cfp.w_curvature_accel
+    if not math.isfinite(factor) or factor <= 0:
+        return cfp
+    return cfp.scaled(factor)
