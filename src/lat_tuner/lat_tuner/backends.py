@@ -7,6 +7,8 @@ the training sections (paper eq. 7: the sum over sections).
   compiled, both cores), equal to the reference to 1e-6.
 - ``reference``: lat_sim's reference evaluator, OSQP at every step (slow;
   for checks).
+- ``dask``: the fast evaluator on a Dask cluster, sections sharded across
+  workers once (:mod:`distributed_backend`).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from numpy.typing import NDArray
 
 from .errors import TunerError
 
-BACKENDS = ("inprocess", "reference")
+BACKENDS = ("inprocess", "reference", "dask")
 
 
 class Backend(Protocol):
@@ -77,10 +79,19 @@ class ReferenceBackend:
 
 
 def make_backend(
-    name: str, sections: Sequence[PreparedSection], dcfp: DesiredCostFunctionParameters
+    name: str,
+    sections: Sequence[PreparedSection],
+    dcfp: DesiredCostFunctionParameters,
+    scheduler: str | None = None,
+    workers: int | None = None,
 ) -> Backend:
+    """The named backend; ``scheduler`` and ``workers`` are for ``dask`` (and ``ros``)."""
     if name == "inprocess":
         return InProcessBackend(sections, dcfp)
     if name == "reference":
         return ReferenceBackend(sections, dcfp)
+    if name == "dask":
+        from .distributed_backend import DaskBackend
+
+        return DaskBackend(sections, dcfp, scheduler, workers)
     raise TunerError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)}")

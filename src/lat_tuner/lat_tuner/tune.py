@@ -40,11 +40,13 @@ def tune(
     on_generation: Callable[[Generation, NDArray[np.float64]], None] | None = None,
     checkpoint_dir: Path | None = None,
     resume: bool = False,
+    scheduler: str | None = None,
+    workers: int | None = None,
 ) -> TuneResult:
     """Differential evolution over (log10 w_d, log10 w_theta, log10 w_kappa,
     log10 w_kappa_dot, beta) with w_kappa_ddot = 1, started at the DCFP."""
     start = time.perf_counter()
-    evaluator = make_backend(backend, train, dcfp)
+    evaluator = make_backend(backend, train, dcfp, scheduler, workers)
     x0 = initial_variables(dcfp)
     data_fingerprint = fingerprint(train)
     try:

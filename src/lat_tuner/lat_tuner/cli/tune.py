@@ -69,6 +69,15 @@ def build_parser() -> OneLineArgumentParser:
     parser.add_argument("--strategy", choices=STRATEGIES, default="best1bin")
     parser.add_argument("--backend", choices=BACKENDS, default="inprocess")
     parser.add_argument(
+        "--scheduler", metavar="ADDRESS", help="dask: join this scheduler (default: a LocalCluster)"
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="dask: LocalCluster workers (default: one per core)",
+    )
+    parser.add_argument(
         "--test-fraction",
         type=float,
         default=PAPER_TEST_FRACTION,
@@ -101,6 +110,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         settings = DESettings(
             popsize=args.popsize, maxiter=args.maxiter, tol=args.tol, strategy=args.strategy
         )
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {args.workers}")
     except (ValueError, ParameterError, TunerError) as err:
         parser.error(str(err))
     try:
