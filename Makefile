@@ -39,7 +39,7 @@ test: setup lint
 	$(ACTIVATE) && python -m pytest
 
 bench: setup
-	$(ACTIVATE) && python -m lat_sim.bench
+	$(ACTIVATE) && install/lat_tuner/lib/lat_tuner/bench
 
 # Remake the committed sample bags (deterministic: byte-identical).
 bags: setup

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("lat_planner", "lat_sim", "lat_tuner")
 EXECUTABLES = {
     "lat_sim": ("lat_sim", "evaluate", "synthesize", "prepare", "make_bag", "make_dataset"),
-    "lat_tuner": ("tune", "experiment"),
+    "lat_tuner": ("tune", "experiment", "bench"),
 }
 
 

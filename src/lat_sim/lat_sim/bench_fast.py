@@ -60,6 +60,64 @@ def best_rate(evaluator: FastEvaluator, cfps: np.ndarray, repeats: int) -> float
     return steps / best
 
 
+def machine_description() -> str:
+    threads = numba.config.NUMBA_NUM_THREADS
+    return (
+        f"{cpu_model()}, {os.cpu_count()} cores, numba {numba.__version__} with "
+        f"{threads} threads, Python {platform.python_version()}"
+    )
+
+
+def evaluator_figures(
+    reference_seconds: float = 60.0,
+    seconds: float = 300.0,
+    population_size: int = 48,
+    repeats: int = 3,
+) -> list[tuple[str, float, str]]:
+    """Reference and fast (1 core, all cores) steps/s, bounds off and on, one process."""
+    threads = numba.config.NUMBA_NUM_THREADS
+    rows: list[tuple[str, float, str]] = []
+    cfps = population(population_size)
+    for label, bound in (("", np.inf), ("_bounded", 2e-3)):
+        count = max(1, round(reference_seconds / 20.0))
+        ref_sections = random_sections(7, count, duration_s=(15.0, 25.0), u_bound=bound)
+        ref_steps = sum(s.steps - 1 for s in ref_sections)
+        start = time.perf_counter()
+        evaluate_reference(ref_sections, SET_A.as_planner_parameters(), SET_A)
+        reference = ref_steps / (time.perf_counter() - start)
+
+        count = max(1, round(seconds / 20.0))
+        sections = random_sections(8, count, duration_s=(15.0, 25.0), u_bound=bound)
+        evaluator = FastEvaluator.from_sections(sections)
+        evaluator.evaluate_population(cfps[:1], SET_A)  # compile (or load the cache)
+        _, constrained, passes = evaluator.evaluate_population(cfps, SET_A, return_counts=True)
+        steps = cfps.shape[0] * evaluator.total_steps
+        numba.set_num_threads(1)
+        one_core = best_rate(evaluator, cfps, repeats)
+        numba.set_num_threads(threads)
+        all_cores = best_rate(evaluator, cfps, repeats)
+        rows += [
+            (f"reference_evaluator_steps_per_s{label}", reference, "steps/s"),
+            (f"fast_evaluator_steps_per_s_1core{label}", one_core, "steps/s"),
+            (f"fast_evaluator_steps_per_s{label}", all_cores, "steps/s"),
+            (f"fast_speedup_1core{label}", one_core / reference, "x"),
+            (f"fast_speedup{label}", all_cores / reference, "x"),
+            (f"fast_constrained_step_fraction{label}", float(constrained.sum() / steps), ""),
+            (f"fast_riccati_passes_per_step{label}", float(passes.sum() / steps), ""),
+        ]
+    return rows
+
+
+def print_rows(rows: Sequence[tuple[str, object, str]], as_json: bool) -> None:
+    for metric, value, unit in rows:
+        if as_json:
+            print(json.dumps({"metric": metric, "value": value, "unit": unit}), flush=True)
+        elif isinstance(value, float):
+            print(f"{metric:45s} {value:14.3f} {unit}", flush=True)
+        else:
+            print(f"{metric:45s} {value} {unit}", flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m lat_sim.bench_fast", description=__doc__)
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
@@ -72,51 +130,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--population", type=int, default=48, help="candidates per evaluation")
     parser.add_argument("--repeats", type=int, default=3, help="fast runs; the best counts")
     args = parser.parse_args(argv)
-    threads = numba.config.NUMBA_NUM_THREADS
-    rows: list[tuple[str, float | str, str]] = []
-    machine = (
-        f"{cpu_model()}, {os.cpu_count()} cores, numba {numba.__version__} with "
-        f"{threads} threads, Python {platform.python_version()}"
-    )
-    cfps = population(args.population)
-    for label, bound in (("", np.inf), ("_bounded", 2e-3)):
-        count = max(1, round(args.reference_seconds / 20.0))
-        ref_sections = random_sections(7, count, duration_s=(15.0, 25.0), u_bound=bound)
-        ref_steps = sum(s.steps - 1 for s in ref_sections)
-        start = time.perf_counter()
-        evaluate_reference(ref_sections, SET_A.as_planner_parameters(), SET_A)
-        reference = ref_steps / (time.perf_counter() - start)
-
-        count = max(1, round(args.seconds / 20.0))
-        sections = random_sections(8, count, duration_s=(15.0, 25.0), u_bound=bound)
-        evaluator = FastEvaluator.from_sections(sections)
-        evaluator.evaluate_population(cfps[:1], SET_A)  # compile (or load the cache)
-        _, constrained, passes = evaluator.evaluate_population(cfps, SET_A, return_counts=True)
-        steps = cfps.shape[0] * evaluator.total_steps
-        numba.set_num_threads(1)
-        one_core = best_rate(evaluator, cfps, args.repeats)
-        numba.set_num_threads(threads)
-        all_cores = best_rate(evaluator, cfps, args.repeats)
-        rows += [
-            (f"reference_evaluator_steps_per_s{label}", reference, "steps/s"),
-            (f"fast_evaluator_steps_per_s_1core{label}", one_core, "steps/s"),
-            (f"fast_evaluator_steps_per_s{label}", all_cores, "steps/s"),
-            (f"fast_speedup_1core{label}", one_core / reference, "x"),
-            (f"fast_speedup{label}", all_cores / reference, "x"),
-            (f"fast_constrained_step_fraction{label}", constrained.sum() / steps, ""),
-            (f"fast_riccati_passes_per_step{label}", passes.sum() / steps, ""),
-        ]
+    rows = evaluator_figures(args.reference_seconds, args.seconds, args.population, args.repeats)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    if args.json:
-        print(json.dumps({"metric": "machine", "value": machine, "unit": ""}))
-        print(json.dumps({"metric": "load_average", "value": load, "unit": ""}))
-        for metric, value, unit in rows:
-            print(json.dumps({"metric": metric, "value": value, "unit": unit}))
-    else:
-        print(f"machine: {machine}")
-        print(f"load average (1, 5, 15 min) at the end: {load}")
-        for metric, value, unit in rows:
-            print(f"{metric:45s} {value:14.3f} {unit}")
+    print_rows(
+        [("machine", machine_description(), ""), *rows, ("load_average", load, "")], args.json
+    )
     return 0
 
 

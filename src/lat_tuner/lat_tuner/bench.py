@@ -1,0 +1,154 @@
+"""Benchmarks of the whole tool, each baseline measured in the same process.
+
+``lat_tuner bench --json`` prints one JSON object per line,
+``{"metric": ..., "value": ..., "unit": ...}``:
+
+- the evaluators (reference with OSQP at every step; fast on one core and on
+  all cores; bounds inactive and active),
+- ``tune_paper_size_wall_s``: a paper-size tuning (795 s of training data,
+  popsize 15 x 5 parameters, default DE settings),
+- evaluation time of one population (75 candidates) at 1x, 4x and 16x the
+  paper-size training data, and the ratios (linear growth means 4 and 16),
+- the Dask backend with 1 and 2 local workers (speed-up),
+- the lock-step ROS replay (when the ROS nodes are installed),
+- peak resident memory of this process and of its children.
+Synthetic sections stand in for data (seeded, 40-100 km/h, noisy lanes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from lat_sim.bench_fast import evaluator_figures, machine_description, print_rows
+from lat_sim.synthetic import random_sections
+
+from .backends import InProcessBackend
+from .de import DESettings
+from .paper_sets import paper_dcfp
+from .problem import BOUNDS, cfp_rows
+from .tune import tune
+
+PAPER_TRAIN_S = 795.0
+POPULATION = 75  # popsize 15 x 5 parameters
+
+
+def paper_size_sections(multiple: int, seed: int = 42) -> list:
+    """``multiple`` x 795 s of 20-60 s synthetic sections."""
+    sections, total, batch = [], 0.0, 0
+    while total < multiple * PAPER_TRAIN_S:
+        for section in random_sections(seed + batch, 8, duration_s=(20.0, 60.0)):
+            if total >= multiple * PAPER_TRAIN_S:
+                break
+            sections.append(section)
+            total += (section.steps - 1) * section.ts
+        batch += 1
+    return sections
+
+
+def _population(seed: int = 0) -> np.ndarray:
+    """A spread population in the middle half of the search box."""
+    rng = np.random.default_rng(seed)
+    lows, highs = np.array(BOUNDS).T
+    middle = lows + (highs - lows) * (0.25 + 0.5 * rng.random((POPULATION, len(BOUNDS))))
+    return cfp_rows(middle)
+
+
+def _time_population(backend: object, rows: np.ndarray, repeats: int = 2) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        backend.costs(rows)  # type: ignore[attr-defined]
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def tune_figures(dcfp_set: str = "A") -> list[tuple[str, float, str]]:
+    sections = paper_size_sections(1)
+    result = tune(sections, paper_dcfp(dcfp_set), seed=1, settings=DESettings())
+    return [
+        ("tune_paper_size_wall_s", result.wall_time_s, "s"),
+        ("tune_paper_size_generations", float(result.outcome.generations), ""),
+        ("tune_paper_size_evaluations", float(result.outcome.evaluations), "candidates"),
+    ]
+
+
+def scaling_figures() -> list[tuple[str, float, str]]:
+    rows = _population()
+    dcfp = paper_dcfp("A")
+    out, base = [], None
+    for multiple in (1, 4, 16):
+        backend = InProcessBackend(paper_size_sections(multiple), dcfp)
+        backend.costs(rows[:1])  # compile / load the numba cache
+        seconds = _time_population(backend, rows)
+        steps = POPULATION * backend.steps_per_candidate
+        base = base or seconds
+        out += [
+            (f"population_eval_s_{multiple}x", seconds, "s"),
+            (f"population_eval_ratio_{multiple}x", seconds / base, "x of 1x"),
+            (f"population_steps_per_s_{multiple}x", steps / seconds, "steps/s"),
+        ]
+    return out
+
+
+def dask_figures() -> list[tuple[str, float, str]]:
+    from .distributed_backend import DaskBackend
+
+    rows = _population()
+    sections = paper_size_sections(4)
+    dcfp = paper_dcfp("A")
+    times = {}
+    for workers in (1, 2):
+        backend = DaskBackend(sections, dcfp, workers=workers)
+        try:
+            backend.costs(rows[:2])  # warm: compile on the workers
+            times[workers] = _time_population(backend, rows, repeats=3)
+        finally:
+            backend.close()
+    steps = POPULATION * sum(s.steps - 1 for s in sections)
+    return [
+        ("dask_population_eval_s_1worker", times[1], "s"),
+        ("dask_population_eval_s_2workers", times[2], "s"),
+        ("dask_speedup_2workers", times[1] / times[2], "x"),
+        ("dask_steps_per_s_2workers", steps / times[2], "steps/s"),
+        ("dask_seconds_per_step_per_worker", times[1] / steps, "s"),
+    ]
+
+
+def ros_figures() -> list[tuple[str, float, str]]:
+    try:
+        from lat_sim.bench_replay import replay_figures  # the ROS nodes' benchmark
+    except ImportError:
+        return []
+    return list(replay_figures())
+
+
+def memory_figures() -> list[tuple[str, float, str]]:
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return [("peak_memory_mib", own, "MiB"), ("peak_memory_children_mib", children, "MiB")]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="lat_tuner bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--json", action="store_true", help="one JSON object per line")
+    parser.add_argument(
+        "--quick", action="store_true", help="evaluators only (no tuning, scaling, Dask or ROS)"
+    )
+    args = parser.parse_args(argv)
+    print_rows([("machine", machine_description(), "")], args.json)
+    print_rows(evaluator_figures(), args.json)
+    if not args.quick:
+        print_rows(tune_figures(), args.json)
+        print_rows(scaling_figures(), args.json)
+        print_rows(dask_figures(), args.json)
+        print_rows(ros_figures(), args.json)
+    print_rows(memory_figures(), args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
