@@ -15,8 +15,18 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("lat_planner", "lat_sim", "lat_tuner")
 EXECUTABLES = {
-    "lat_sim": ("lat_sim", "evaluate", "synthesize", "prepare", "make_bag", "make_dataset"),
+    "lat_sim": (
+        "lat_sim",
+        "evaluate",
+        "synthesize",
+        "prepare",
+        "make_bag",
+        "make_dataset",
+        "replay",
+        "sim",
+    ),
     "lat_tuner": ("tune", "experiment", "bench"),
+    "lat_planner": ("planner",),
 }
 
 

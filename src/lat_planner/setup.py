@@ -9,6 +9,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", ["config/planner.yaml"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -17,6 +18,8 @@ setup(
     description="Lateral MPC trajectory planner for lane keeping: QP core and ROS 2 node.",
     license="MIT",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "planner = lat_planner.node:main",
+        ],
     },
 )

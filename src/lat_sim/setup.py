@@ -25,6 +25,8 @@ setup(
             "make_bag = lat_sim.cli.make_bag:main",
             "make_dataset = lat_sim.cli.make_dataset:main",
             "prepare = lat_sim.cli.prepare:main",
+            "replay = lat_sim.cli.replay:main",
+            "sim = lat_sim.sim_node:main",
             "synthesize = lat_sim.cli.synthesize:main",
         ],
     },

@@ -5,13 +5,14 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from . import evaluate, make_bag, make_dataset, prepare, synthesize
+from . import evaluate, make_bag, make_dataset, prepare, replay, synthesize
 
 COMMANDS: dict[str, Callable[[Sequence[str] | None], int]] = {
     "evaluate": evaluate.main,
     "make_bag": make_bag.main,
     "make_dataset": make_dataset.main,
     "prepare": prepare.main,
+    "replay": replay.main,
     "synthesize": synthesize.main,
 }
 

@@ -1,0 +1,18 @@
+# Default parameters of the lat_planner node (DESIGN section 4):
+#   planner --ros-args --params-file share/lat_planner/config/planner.yaml
+# CFP = the paper's DCFP set A (Table 1) used unchanged, beta = 1; no input
+# bounds; N = 30 steps of Ts = 0.1 s. Weights are doubles: write 5.0, not 5.
+/**:
+  ros__parameters:
+    w_lateral_offset: 14.9
+    w_heading: 33800.0
+    w_curvature: 1610000.0
+    w_curvature_rate: 234000.0
+    w_curvature_accel: 8460.0
+    decay: 1.0
+    u_min: -.inf
+    u_max: .inf
+    horizon_steps: 30
+    sample_time: 0.1
+    qp_solver: osqp
+    publish_path: true

@@ -1,0 +1,157 @@
+"""Parameters of the planner node (DESIGN section 4) as one validated value.
+
+The node declares one ROS parameter per field of :class:`PlannerParameters`
+(name, type, description and range from :data:`PARAMETER_SPECS`, so each is
+written once) and swaps the whole value on a successful set: the on-set
+callback builds ``current.with_changes(...)``, validates it and either takes
+it or rejects the request with the reason, changing nothing. This module
+imports no ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any, NamedTuple
+
+from .errors import ParameterError
+from .weights import WEIGHT_NAMES, CostFunctionParameters
+
+SOLVERS = ("active_set", "osqp")
+
+
+class ParameterSpec(NamedTuple):
+    """What the node declares for one field (ranges are inclusive, as ROS's)."""
+
+    description: str
+    low: float | int
+    high: float | int
+
+
+# Weights: the tuner searches log10(w) in [-8, 8] times DCFP factors, so
+# [0, 1e12] holds every candidate; 0 itself passes the ROS range check and is
+# rejected by validate() (weights must be > 0).
+PARAMETER_SPECS: dict[str, ParameterSpec] = {
+    "w_lateral_offset": ParameterSpec(
+        "w_d of Q_0 (paper eq. 6): weight of d^2, 1/m^2, > 0", 0.0, 1e12
+    ),
+    "w_heading": ParameterSpec(
+        "w_theta of Q_0: weight of the heading error^2, 1/rad^2, > 0", 0.0, 1e12
+    ),
+    "w_curvature": ParameterSpec(
+        "w_kappa of Q_0: weight of the curvature error^2, m^2, > 0", 0.0, 1e12
+    ),
+    "w_curvature_rate": ParameterSpec(
+        "w_kappa_dot of Q_0: weight of the curvature-rate error^2, m^2 s^2, > 0", 0.0, 1e12
+    ),
+    "w_curvature_accel": ParameterSpec(
+        "w_kappa_ddot = R_0: weight of the input kappa_ddot^2, m^2 s^4, > 0", 0.0, 1e12
+    ),
+    "decay": ParameterSpec(
+        "beta of Q_tau = beta^tau Q_0, R_tau = beta^tau R_0, in (0, 1]", 0.0, 1.0
+    ),
+    "u_min": ParameterSpec(
+        "lower bound of the input kappa_ddot, 1/(m s^2); -.inf for none; < u_max",
+        -math.inf,
+        math.inf,
+    ),
+    "u_max": ParameterSpec(
+        "upper bound of the input kappa_ddot, 1/(m s^2); .inf for none; > u_min",
+        -math.inf,
+        math.inf,
+    ),
+    "horizon_steps": ParameterSpec(
+        "planning horizon N, steps; /lane_model must carry N+1 poses, /longitudinal_plan N points",
+        1,
+        1000,
+    ),
+    "sample_time": ParameterSpec(
+        "sample time Ts, s; /longitudinal_plan time_from_start must be tau Ts", 1e-3, 10.0
+    ),
+}
+
+
+@dataclass(frozen=True)
+class PlannerParameters:
+    """CFP, input bounds, horizon and sample time of the planner (DESIGN section 4).
+
+    Weights and decay as in :class:`~lat_planner.weights.CostFunctionParameters`;
+    ``u_min``/``u_max`` in 1/(m s^2) (infinite: no bound); ``horizon_steps`` N;
+    ``sample_time`` Ts in s. The defaults are the paper's DCFP set A used as
+    CFP, no bounds, N = 30, Ts = 0.1 s (the same as ``config/planner.yaml``).
+    """
+
+    w_lateral_offset: float = 14.9
+    w_heading: float = 3.38e4
+    w_curvature: float = 1.61e6
+    w_curvature_rate: float = 2.34e5
+    w_curvature_accel: float = 8.46e3
+    decay: float = 1.0
+    u_min: float = -math.inf
+    u_max: float = math.inf
+    horizon_steps: int = 30
+    sample_time: float = 0.1
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`ParameterError` naming the first invalid parameter and its value."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            wanted = int if f.name == "horizon_steps" else float
+            if isinstance(value, bool) or not isinstance(
+                value, (int, float) if wanted is float else int
+            ):
+                raise ParameterError(
+                    f"{f.name} must be {'an integer' if wanted is int else 'a number'}, "
+                    f"got {value!r} ({type(value).__name__})"
+                )
+        self.cost_function_parameters()  # weights > 0 and finite, decay in (0, 1]
+        for name in ("u_min", "u_max"):
+            if math.isnan(getattr(self, name)):
+                raise ParameterError(f"{name} must not be NaN")
+        if not self.u_min < self.u_max:
+            raise ParameterError(
+                f"u_min must be < u_max, got u_min={self.u_min!r}, u_max={self.u_max!r}"
+            )
+        if self.horizon_steps < 1:
+            raise ParameterError(f"horizon_steps must be >= 1, got {self.horizon_steps!r}")
+        if not (math.isfinite(self.sample_time) and self.sample_time > 0.0):
+            raise ParameterError(f"sample_time must be finite and > 0 s, got {self.sample_time!r}")
+
+    def cost_function_parameters(self) -> CostFunctionParameters:
+        """The CFP part (validated by :class:`CostFunctionParameters`)."""
+        return CostFunctionParameters(*(getattr(self, n) for n in WEIGHT_NAMES), decay=self.decay)
+
+    def with_changes(self, changes: Mapping[str, Any]) -> PlannerParameters:
+        """A new, validated instance with ``changes`` applied; raise ParameterError otherwise."""
+        unknown = sorted(set(changes) - {f.name for f in fields(self)})
+        if unknown:
+            raise ParameterError(f"unknown planner parameter(s): {', '.join(unknown)}")
+        return replace(self, **dict(changes))
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_cfp(cls, cfp: CostFunctionParameters, **others: float | int) -> PlannerParameters:
+        """From a CFP and (optionally) bounds, horizon and sample time."""
+        weights = dict(zip((*WEIGHT_NAMES, "decay"), cfp.as_tuple(), strict=True))
+        return cls(**weights, **others)
+
+
+def parameters_yaml(parameters: PlannerParameters, node_name: str = "/**") -> str:
+    """A ROS 2 parameter file (``--ros-args --params-file``) holding ``parameters``."""
+
+    def text(value: float | int) -> str:
+        if isinstance(value, int):
+            return str(value)
+        if math.isinf(value):
+            return ".inf" if value > 0 else "-.inf"
+        return repr(float(value))
+
+    lines = [f"{node_name}:", "  ros__parameters:"]
+    lines += [f"    {name}: {text(value)}" for name, value in parameters.as_dict().items()]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,140 @@
+"""``lat_sim replay``: lock-step replay of bags through a running ``lat_planner`` node.
+
+Example (two shells, same ``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)::
+
+    planner --ros-args --params-file install/lat_planner/share/lat_planner/config/planner.yaml
+    replay bags/comma2k19_example1 --dcfp 14.9,3.38e4,1.61e6,2.34e5,8.46e3 --json
+
+BAG is a raw bag (prepared in memory with ``lat_sim.prepare.prepare_drive``,
+default options) or prepared ``.npz`` sections (a file or a directory). It
+prints the JSON of ``lat_sim evaluate``; with the planner's CFP the same as
+``evaluate --cfp`` it gives the same cost (see ``lat_planner.topics`` for
+the rounding that separates them, about 1e-12 relative).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import rclpy
+from rclpy.utilities import remove_ros_args
+
+from ..errors import SimError
+from ..section import PreparedSection, load_sections
+from .arguments import OneLineArgumentParser, dcfp_argument, fail
+from .evaluate import format_table
+
+PROG = "lat_sim replay"
+
+
+def build_parser(prog: str = PROG) -> OneLineArgumentParser:
+    parser = OneLineArgumentParser(
+        prog=prog,
+        description="Lock-step replay through the running lat_planner node; prints the cost J "
+        "as `lat_sim evaluate` does. ROS arguments go after --ros-args.",
+    )
+    parser.add_argument(
+        "bags", nargs="+", type=Path, metavar="BAG", help="raw bag, or prepared .npz / dir"
+    )
+    parser.add_argument(
+        "--dcfp",
+        required=True,
+        type=dcfp_argument,
+        metavar="W_D,W_THETA,W_KAPPA,W_KAPPA_DOT,W_KAPPA_DDOT",
+    )
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    parser.add_argument(
+        "--timeout", type=float, default=5.0, metavar="S", help="wait per step (default 5)"
+    )
+    parser.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=20.0,
+        metavar="S",
+        help="wait for the planner (default 20)",
+    )
+    parser.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="pace: 1 = real time (default: as fast as possible)",
+    )
+    parser.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="OUT_BAG",
+        help="write an MCAP bag of all traffic",
+    )
+    parser.add_argument(
+        "--max-steps", type=int, default=None, metavar="K", help="first K rows of each section only"
+    )
+    parser.add_argument(
+        "--planner-node", default="/lat_planner", help="node whose parameters are checked"
+    )
+    parser.add_argument(
+        "--no-parameter-check",
+        action="store_true",
+        help="skip checking the planner's N, Ts and bounds",
+    )
+    return parser
+
+
+def load_input(paths: Sequence[str | Path]) -> list[PreparedSection]:
+    """Sections of raw bags (prepared in memory) or of prepared ``.npz`` files, in order."""
+    from ..bag_io import read_raw_bag
+    from ..prepare import prepare_drive, section_name
+
+    sections: list[PreparedSection] = []
+    for path in map(Path, paths):
+        if path.suffix == ".npz" or (path.is_dir() and any(path.glob("*.npz"))):
+            sections += load_sections(path)
+        else:
+            sections += prepare_drive(read_raw_bag(path), section_name(path)).sections
+    return sections
+
+
+def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
+    full = ["replay", *(sys.argv[1:] if argv is None else argv)]
+    args = build_parser(prog).parse_args(remove_ros_args(full)[1:])
+    if args.rate is not None and not args.rate > 0:
+        fail(prog, f"--rate must be > 0, got {args.rate}", 2)
+    from .. import sim_node
+
+    context = None
+    try:
+        sections = load_input(args.bags)
+        sim_node.planner_parameters_for(sections)
+        context = sim_node.init_context(full)
+        node = sim_node.SimNode(record=args.record is not None, context=context)
+        try:
+            node.wait_for_planner(args.connect_timeout)
+            if not args.no_parameter_check:
+                node.check_planner_parameters(args.planner_node, sections[0], args.connect_timeout)
+            result = sim_node.replay(
+                node, sections, args.dcfp, args.timeout, args.rate, args.max_steps
+            )
+            if node.recorder is not None:
+                node.recorder.write(args.record)
+        finally:
+            node.destroy_node()
+    except SimError as err:
+        fail(prog, str(err))
+    except KeyboardInterrupt:
+        fail(prog, "interrupted", 130)
+    finally:
+        if context is not None:
+            rclpy.try_shutdown(context=context)
+    if args.json:
+        print(json.dumps(result.as_json()))
+    else:
+        print(format_table(result))
+        print(f"({result.wall_time_s:.2f} s, lock-step ROS replay)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
