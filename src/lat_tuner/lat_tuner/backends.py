@@ -9,6 +9,8 @@ the training sections (paper eq. 7: the sum over sections).
   for checks).
 - ``dask``: the fast evaluator on a Dask cluster, sections sharded across
   workers once (:mod:`distributed_backend`).
+- ``ros``: lock-step replays through running planner nodes, ``workers``
+  planner/sim pairs in namespaces (:mod:`ros_backend`).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from numpy.typing import NDArray
 
 from .errors import TunerError
 
-BACKENDS = ("inprocess", "reference", "dask")
+BACKENDS = ("inprocess", "reference", "dask", "ros")
 
 
 class Backend(Protocol):
@@ -94,4 +96,8 @@ def make_backend(
         from .distributed_backend import DaskBackend
 
         return DaskBackend(sections, dcfp, scheduler, workers)
+    if name == "ros":
+        from .ros_backend import RosBackend
+
+        return RosBackend(sections, dcfp, workers or 1)
     raise TunerError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)}")

@@ -10,7 +10,8 @@
 - evaluation time of one population (75 candidates) at 1x, 4x and 16x the
   paper-size training data, and the ratios (linear growth means 4 and 16),
 - the Dask backend with 1 and 2 local workers (speed-up),
-- the lock-step ROS replay (when the ROS nodes are installed),
+- the lock-step ROS replay, and the ros backend with 1 and 2 planner/sim
+  pairs (replays per second),
 - peak resident memory of this process and of its children.
 Synthetic sections stand in for data (seeded, 40-100 km/h, noisy lanes).
 """
@@ -126,6 +127,36 @@ def ros_figures() -> list[tuple[str, float, str]]:
     return list(replay_figures())
 
 
+def ros_backend_figures() -> list[tuple[str, float, str]]:
+    """Replays per second through the ros backend with 1 and 2 planner/sim pairs."""
+    try:
+        from .ros_backend import RosBackend
+    except ImportError:
+        return []
+    sections = random_sections(5, 2, duration_s=(6.0, 8.0))
+    rows = _population()[:8]
+    out = []
+    for workers in (1, 2):
+        backend = RosBackend(sections, paper_dcfp("A"), workers=workers)
+        try:
+            backend.costs(rows[:workers])  # warm up every pair
+            start = time.perf_counter()
+            backend.costs(rows)
+            seconds = time.perf_counter() - start
+        finally:
+            backend.close()
+        label = f"{workers}pair" + ("s" if workers > 1 else "")
+        out += [
+            (f"ros_backend_replays_per_s_{label}", len(rows) / seconds, "replays/s"),
+            (
+                f"ros_backend_steps_per_s_{label}",
+                len(rows) * backend.steps_per_candidate / seconds,
+                "steps/s",
+            ),
+        ]
+    return out
+
+
 def memory_figures() -> list[tuple[str, float, str]]:
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
@@ -146,6 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print_rows(scaling_figures(), args.json)
         print_rows(dask_figures(), args.json)
         print_rows(ros_figures(), args.json)
+        print_rows(ros_backend_figures(), args.json)
     print_rows(memory_figures(), args.json)
     return 0
 

@@ -1,0 +1,188 @@
+"""The objective through running ROS 2 nodes: planner processes and sim nodes.
+
+``workers`` planner/sim pairs run side by side, each in its own namespace
+(``/lat_tuner_w<i>``, every topic of the pair remapped into it): the planner
+is the installed ``lat_planner planner`` executable, started as a process;
+the sim node lives in this process. A candidate is evaluated by setting its
+weights and decay on its pair's planner through the standard parameter
+services (SetParametersAtomically, what ``ros2 param set`` uses) and replaying
+all training sections in lock-step; candidates are spread over the pairs.
+The cost equals the in-process backend's (tested); it is far slower, and
+exists to tune, or check, exactly the planner node that will run in the car.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from lat_planner.weights import WEIGHT_NAMES, DesiredCostFunctionParameters
+from lat_sim.section import PreparedSection
+from numpy.typing import NDArray
+
+from .errors import TunerError
+
+# Every topic of a planner/sim pair (DESIGN section 4), remapped per worker.
+PAIR_TOPICS = (
+    "/odom",
+    "/lane_model",
+    "/longitudinal_plan",
+    "/lat_planner/trajectory",
+    "/lat_planner/path",
+    "/diagnostics",
+    "/lat_sim/centreline",
+)
+
+
+def _remaps(namespace: str) -> list[str]:
+    out = []
+    for topic in PAIR_TOPICS:
+        out += ["-r", f"{topic}:={namespace}{topic}"]
+    return out
+
+
+def planner_executable() -> Path:
+    """The planner where ``ros2 run lat_planner planner`` finds it."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        return Path(get_package_prefix("lat_planner")) / "lib" / "lat_planner" / "planner"
+    except PackageNotFoundError as err:
+        raise TunerError(
+            "the ros backend needs the built workspace: run `make setup` and "
+            "`. install/setup.sh` (lat_planner is not in the ament index)"
+        ) from err
+
+
+class RosBackend:
+    """Candidates evaluated by lock-step replays through ``workers`` planner nodes."""
+
+    def __init__(
+        self,
+        sections: Sequence[PreparedSection],
+        dcfp: DesiredCostFunctionParameters,
+        workers: int = 1,
+        timeout_s: float = 20.0,
+    ) -> None:
+        from lat_sim.sim_node import SimNode, init_context, planner_parameters_for
+
+        # Never let DDS leave this machine, whoever started us.
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        if os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] != "LOCALHOST":
+            raise TunerError("the ros backend needs ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
+        self.sections = list(sections)
+        self.dcfp = dcfp
+        self.steps_per_candidate = sum(s.steps - 1 for s in self.sections)
+        self.timeout_s = timeout_s
+        settings = planner_parameters_for(self.sections)
+        executable = planner_executable()
+        self.context = init_context()
+        self.pairs: list[tuple[subprocess.Popen, object, str]] = []
+        try:
+            for i in range(workers):
+                namespace = f"/lat_tuner_w{i}"
+                params = [x for k, v in settings.items() for x in ("-p", f"{k}:={_yaml(v)}")]
+                process = subprocess.Popen(
+                    [
+                        str(executable),
+                        "--ros-args",
+                        "-r",
+                        f"__ns:={namespace}",
+                        *_remaps(namespace),
+                        *params,
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.PIPE,
+                    env=os.environ.copy(),
+                )
+                node = SimNode(
+                    context=self.context,
+                    namespace=namespace,
+                    cli_args=["--ros-args", *_remaps(namespace)],
+                )
+                self.pairs.append((process, node, f"{namespace}/lat_planner"))
+            for process, node, name in self.pairs:
+                self._wait_for_pair(process, node, name.rsplit("/", 1)[0])
+        except Exception:
+            self.close()
+            raise
+
+    def _wait_for_pair(self, process: subprocess.Popen, node: object, namespace: str) -> None:
+        """Until the pair's planner subscribes to its inputs and publishes its answers
+        (graph queries take the remapped names: they do not apply remaps)."""
+        deadline = time.monotonic() + self.timeout_s
+        inputs = [f"{namespace}{t}" for t in PAIR_TOPICS[:3]]
+        answer = f"{namespace}/lat_planner/trajectory"
+        while True:
+            if process.poll() is not None:
+                error = (
+                    process.stderr.read().decode(errors="replace")[-500:] if process.stderr else ""
+                )
+                raise TunerError(f"planner {namespace}/lat_planner exited: {error.strip()}")
+            ready = all(node.count_subscribers(t) >= 1 for t in inputs) and (  # type: ignore[attr-defined]
+                node.count_publishers(answer) >= 1  # type: ignore[attr-defined]
+            )
+            if ready:
+                return
+            if time.monotonic() > deadline:
+                raise TunerError(
+                    f"planner {namespace}/lat_planner not ready within {self.timeout_s:g} s"
+                )
+            node.spin_once(0.05)  # type: ignore[attr-defined]
+
+    def _evaluate(self, pair: tuple[subprocess.Popen, object, str], row: NDArray) -> float:
+        from lat_sim.errors import SimError
+        from lat_sim.sim_node import replay
+
+        process, node, name = pair
+        values = {n: float(v) for n, v in zip(WEIGHT_NAMES, row[:5], strict=True)}
+        values["decay"] = float(row[5])
+        result = node.set_planner_parameters(values, name, self.timeout_s)  # type: ignore[attr-defined]
+        if not result.successful:
+            raise TunerError(f"planner {name} rejected candidate {values}: {result.reason}")
+        try:
+            return replay(node, self.sections, self.dcfp, self.timeout_s).total_cost  # type: ignore[arg-type]
+        except SimError as err:
+            if process.poll() is not None:
+                raise TunerError(f"planner {name} died: {err}") from err
+            return float("inf")
+
+    def costs(self, cfp_rows: NDArray[np.float64]) -> NDArray[np.float64]:
+        rows = np.atleast_2d(cfp_rows)
+        out = np.empty(len(rows))
+        groups = [list(range(i, len(rows), len(self.pairs))) for i in range(len(self.pairs))]
+
+        def run(pair_index: int) -> None:
+            for j in groups[pair_index]:
+                out[j] = self._evaluate(self.pairs[pair_index], rows[j])
+
+        with ThreadPoolExecutor(len(self.pairs)) as pool:
+            for future in [pool.submit(run, i) for i in range(len(self.pairs))]:
+                future.result()
+        return out
+
+    def close(self) -> None:
+        for process, node, _ in self.pairs:
+            try:
+                node.destroy_node()  # type: ignore[attr-defined]
+            finally:
+                process.terminate()
+                try:
+                    process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+        self.pairs = []
+        import rclpy
+
+        rclpy.try_shutdown(context=self.context)
+
+
+def _yaml(value: float | int) -> str:
+    if isinstance(value, float) and np.isinf(value):
+        return ".inf" if value > 0 else "-.inf"
+    return repr(value)
