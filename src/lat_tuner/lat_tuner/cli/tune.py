@@ -75,7 +75,7 @@ def build_parser() -> OneLineArgumentParser:
         "--workers",
         type=int,
         metavar="N",
-        help="dask: LocalCluster workers (default: one per core)",
+        help="dask: LocalCluster workers (default: one per core); ros: planner pairs",
     )
     parser.add_argument(
         "--test-fraction",
