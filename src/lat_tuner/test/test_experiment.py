@@ -3,18 +3,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lat_sim.section import save_section
 from lat_tuner.cli import experiment as experiment_cli
 from lat_tuner.experiment import generate_dcfps, neutral_weights
-
-
-@pytest.fixture
-def prepared(tmp_path: Path, small_data: tuple) -> Path:
-    train, test = small_data
-    for group, sections in (("train", train), ("test", test)):
-        for section in sections:
-            save_section(section, tmp_path / "data" / group / f"{section.name}.npz")
-    return tmp_path / "data"
 
 
 def test_generated_sets_are_neutral_weights_times_bounded_factors(small_data: tuple) -> None:

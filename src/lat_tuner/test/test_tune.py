@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 import yaml
 from lat_sim.evaluators import evaluate_reference
-from lat_sim.section import save_section
 from lat_tuner.backends import InProcessBackend, ReferenceBackend
 from lat_tuner.cli import tune as tune_cli
 from lat_tuner.de import DESettings, run_de
@@ -72,15 +71,6 @@ def test_interrupted_run_resumes_to_the_identical_result(tmp_path: Path, small_d
         run_de(objective, BOUNDS, x0, 6, SETTINGS, checkpoint_dir=tmp_path / "cut", resume=True)
     with pytest.raises(CheckpointError, match="no checkpoint to resume from"):
         run_de(objective, BOUNDS, x0, 5, SETTINGS, checkpoint_dir=tmp_path / "none", resume=True)
-
-
-@pytest.fixture
-def prepared(tmp_path: Path, small_data: tuple) -> Path:
-    train, test = small_data
-    for group, sections in (("train", train), ("test", test)):
-        for section in sections:
-            save_section(section, tmp_path / "data" / group / f"{section.name}.npz")
-    return tmp_path / "data"
 
 
 def test_tune_cli_writes_params_report_and_plot(
