@@ -24,7 +24,7 @@ from pathlib import Path
 
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
 
-from .bench import SET_A, cpu_model
+from .bench_fast import SET_A, cpu_model
 from .cli.replay import load_input
 
 
@@ -34,22 +34,19 @@ def planner_executable() -> Path:
     return Path(get_package_prefix("lat_planner")) / "lib" / "lat_planner" / "planner"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m lat_sim.bench_replay", description=__doc__)
-    parser.add_argument("--bag", type=Path, default=Path("bags/comma2k19_example1"))
-    parser.add_argument("--qp-solver", choices=("active_set", "osqp"), default="osqp")
-    parser.add_argument(
-        "--no-path", action="store_true", help="planner does not publish /lat_planner/path"
-    )
-    parser.add_argument("--max-steps", type=int, default=None)
-    parser.add_argument("--json", action="store_true", help="one JSON object per line")
-    args = parser.parse_args(argv)
+def replay_figures(
+    bag: Path = Path("bags/comma2k19_example1"),
+    qp_solver: str = "osqp",
+    publish_path: bool = True,
+    max_steps: int | None = None,
+) -> list[tuple[str, float, str]]:
+    """Lock-step replay of ``bag`` through a freshly started planner process."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(101, 200)))
 
     from . import sim_node
 
-    sections = load_input([args.bag])
+    sections = load_input([bag])
     parameters = PlannerParameters.from_cfp(
         SET_A.as_planner_parameters(), **sim_node.planner_parameters_for(sections)
     )
@@ -57,8 +54,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         params = Path(tmp) / "planner.yaml"
         params.write_text(
             parameters_yaml(parameters)
-            + f"    qp_solver: {args.qp_solver}\n"
-            + f"    publish_path: {str(not args.no_path).lower()}\n"
+            + f"    qp_solver: {qp_solver}\n"
+            + f"    publish_path: {str(publish_path).lower()}\n"
         )
         planner = subprocess.Popen(
             [str(planner_executable()), "--ros-args", "--params-file", str(params)],
@@ -73,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             steps = 0
             start = time.perf_counter()
             for section in sections:
-                run = node.run_section(section, max_steps=args.max_steps, first_retry_s=0.5)
+                run = node.run_section(section, max_steps=max_steps, first_retry_s=0.5)
                 steps += run.result.inputs.shape[0]
             elapsed = time.perf_counter() - start
             node.destroy_node()
@@ -83,13 +80,26 @@ def main(argv: Sequence[str] | None = None) -> int:
             rclpy.try_shutdown(context=context)
             planner.terminate()
             planner.wait(10)
+    return [
+        ("ros_replay_steps_per_s", steps / elapsed, "steps/s"),
+        ("ros_replay_time_per_step", elapsed / steps * 1e3, "ms"),
+        ("ros_replay_steps", float(steps), "steps"),
+    ]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m lat_sim.bench_replay", description=__doc__)
+    parser.add_argument("--bag", type=Path, default=Path("bags/comma2k19_example1"))
+    parser.add_argument("--qp-solver", choices=("active_set", "osqp"), default="osqp")
+    parser.add_argument(
+        "--no-path", action="store_true", help="planner does not publish /lat_planner/path"
+    )
+    parser.add_argument("--max-steps", type=int, default=None)
+    parser.add_argument("--json", action="store_true", help="one JSON object per line")
+    args = parser.parse_args(argv)
+    rows = replay_figures(args.bag, args.qp_solver, not args.no_path, args.max_steps)
     machine = f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     label = f"{args.qp_solver}{'' if not args.no_path else ', no path'}"
-    rows = [
-        ("replay_steps_per_s", steps / elapsed, "steps/s"),
-        ("replay_time_per_step", elapsed / steps * 1e3, "ms"),
-        ("replay_steps", steps, "steps"),
-    ]
     if args.json:
         print(json.dumps({"metric": "machine", "value": machine, "unit": ""}))
         print(json.dumps({"metric": "planner", "value": label, "unit": ""}))
