@@ -59,6 +59,9 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, get_typestore
 from trajectory_msgs.msg import JointTrajectory
 
 from .active_set_solver import make_solver
@@ -77,6 +80,7 @@ from .topics import (
 from .weights import CostFunctionParameters
 
 NODE_NAME = "lat_planner"
+CDR_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 INPUT_TOPICS = ("/odom", "/lane_model", "/longitudinal_plan")
 WARN_THROTTLE_S = 2.0
 MAX_PENDING_STAMPS = 64
@@ -152,9 +156,12 @@ class PlannerNode(Node):
         for index, (topic, msg_type) in enumerate(
             zip(INPUT_TOPICS, (Odometry, Path, JointTrajectory), strict=True)
         ):
-            self.create_subscription(
-                msg_type, topic, lambda msg, i=index: self._on_input(i, msg), QOS
-            )
+            if msg_type is Path:
+                self.create_subscription(Path, topic, self._on_raw_lane_model, QOS, raw=True)
+            else:
+                self.create_subscription(
+                    msg_type, topic, lambda msg, i=index: self._on_input(i, msg), QOS
+                )
 
     @property
     def parameters(self) -> PlannerParameters:
@@ -180,6 +187,17 @@ class PlannerNode(Node):
 
     def _warn(self, message: str) -> None:
         self.get_logger().warning(message, throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _on_raw_lane_model(self, data: bytes) -> None:
+        # rclpy builds every nested message of the N+1-pose Path in Python
+        # (about 0.9 ms a step here); rosbags' CDR deserialiser gives the same
+        # field values (the wire's float64 bytes) in a sixth of the time, and
+        # decode_problem reads either by attribute.
+        try:
+            msg: object = CDR_TYPESTORE.deserialize_cdr(data, "nav_msgs/msg/Path")
+        except SerdeError:  # not plain CDR as rosbags reads it (e.g. trailing padding)
+            msg = deserialize_message(data, Path)
+        self._on_input(1, msg)
 
     def _on_input(self, index: int, msg: object) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)  # type: ignore[attr-defined]

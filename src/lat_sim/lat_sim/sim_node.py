@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from lat_planner.node import make_executor
+from lat_planner.node import CDR_TYPESTORE, make_executor
 from lat_planner.planner_parameters import PlannerParameters
 from lat_planner.topics import (
     PlannerError,
@@ -56,7 +56,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.serde import SerdeError
 from trajectory_msgs.msg import JointTrajectory
 
 from .closed_loop import ClosedLoopResult, planning_problem, simulate_step
@@ -71,6 +72,7 @@ LATCHED = QoSProfile(
 )
 INPUT_TOPICS = ("/odom", "/lane_model", "/longitudinal_plan")
 TRAJECTORY_TOPIC = "/lat_planner/trajectory"
+TRAJECTORY_MSGTYPE = "trajectory_msgs/msg/JointTrajectory"
 CENTRELINE_TOPIC = "/lat_sim/centreline"
 DEFAULT_TIMEOUT_S = 5.0
 DEFAULT_CONNECT_TIMEOUT_S = 20.0
@@ -95,8 +97,11 @@ class Recorder:
         self.messages: list[tuple[str, int, bytes]] = []
 
     def add(self, topic: str, msgtype: str, stamp_ns: int, msg: object) -> None:
+        self.add_serialized(topic, msgtype, stamp_ns, serialize_message(msg))
+
+    def add_serialized(self, topic: str, msgtype: str, stamp_ns: int, data: bytes) -> None:
         self.types.setdefault(topic, msgtype)
-        self.messages.append((topic, stamp_ns, serialize_message(msg)))
+        self.messages.append((topic, stamp_ns, data))
 
     def write(self, path: str | FilePath) -> FilePath:
         from rosbags.rosbag2 import StoragePlugin, Writer
@@ -152,20 +157,26 @@ class SimNode(Node):
         ]
         self._centreline_pub = self.create_publisher(Path, CENTRELINE_TOPIC, LATCHED)
         self._answers: dict[int, JointTrajectory] = {}
-        self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self._on_trajectory, QOS)
+        self.create_subscription(
+            JointTrajectory, TRAJECTORY_TOPIC, self._on_raw_trajectory, QOS, raw=True
+        )
         self._spinner = make_executor(executor, context=self.context)
         self._spinner.add_node(self)
         self._inputs: StepInputs | None = None
         self.recorder = Recorder() if record else None
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        self._answers[stamp_to_ns(msg.header.stamp)] = msg
+    def _on_raw_trajectory(self, data: bytes) -> None:
+        # As the planner does with its lane model: rosbags' CDR deserialiser
+        # is several times faster than rclpy's message objects, same values.
+        try:
+            msg: object = CDR_TYPESTORE.deserialize_cdr(data, TRAJECTORY_MSGTYPE)
+        except SerdeError:  # not plain CDR as rosbags reads it (e.g. trailing padding)
+            msg = deserialize_message(data, JointTrajectory)
+        stamp_ns = stamp_to_ns(msg.header.stamp)  # type: ignore[attr-defined]
+        self._answers[stamp_ns] = msg  # type: ignore[assignment]
         if self.recorder is not None:
-            self.recorder.add(
-                TRAJECTORY_TOPIC,
-                "trajectory_msgs/msg/JointTrajectory",
-                stamp_to_ns(msg.header.stamp),
-                msg,
+            self.recorder.add_serialized(
+                TRAJECTORY_TOPIC, TRAJECTORY_MSGTYPE, stamp_ns, bytes(data)
             )
 
     def spin_once(self, timeout_s: float) -> None:
