@@ -40,6 +40,7 @@ replay); each complete set is planned once.
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 from collections.abc import Sequence
 from dataclasses import fields
@@ -285,6 +286,20 @@ class PlannerNode(Node):
 
 
 EXECUTORS = ("events", "single_threaded")
+
+
+def planner_executable() -> pathlib.Path:
+    """This node's executable where ``ros2 run lat_planner planner`` finds it
+    (ament index prefix + lib/lat_planner/planner)."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix("lat_planner")
+    except PackageNotFoundError as err:
+        raise PlannerError(
+            "lat_planner is not in the ament index: run `make setup` and `. install/setup.sh`"
+        ) from err
+    return pathlib.Path(prefix) / "lib" / "lat_planner" / "planner"
 
 
 def make_executor(

@@ -142,16 +142,18 @@ class PlannerParameters:
         return cls(**weights, **others)
 
 
+def yaml_value(value: float | int) -> str:
+    """A parameter value as ROS parameter YAML reads it back exactly (also
+    for ``-p name:=value``): integers stay integers, infinities are ``.inf``."""
+    if isinstance(value, int):
+        return str(value)
+    if math.isinf(value):
+        return ".inf" if value > 0 else "-.inf"
+    return repr(float(value))
+
+
 def parameters_yaml(parameters: PlannerParameters, node_name: str = "/**") -> str:
     """A ROS 2 parameter file (``--ros-args --params-file``) holding ``parameters``."""
-
-    def text(value: float | int) -> str:
-        if isinstance(value, int):
-            return str(value)
-        if math.isinf(value):
-            return ".inf" if value > 0 else "-.inf"
-        return repr(float(value))
-
     lines = [f"{node_name}:", "  ros__parameters:"]
-    lines += [f"    {name}: {text(value)}" for name, value in parameters.as_dict().items()]
+    lines += [f"    {name}: {yaml_value(value)}" for name, value in parameters.as_dict().items()]
     return "\n".join(lines) + "\n"

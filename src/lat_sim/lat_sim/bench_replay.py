@@ -22,16 +22,11 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from lat_planner.node import planner_executable
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
 
 from .bench_fast import SET_A, cpu_model
 from .cli.replay import load_input
-
-
-def planner_executable() -> Path:
-    from ament_index_python.packages import get_package_prefix
-
-    return Path(get_package_prefix("lat_planner")) / "lib" / "lat_planner" / "planner"
 
 
 def replay_figures(

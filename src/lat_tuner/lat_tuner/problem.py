@@ -11,7 +11,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
+from lat_planner.planner_parameters import PARAMETER_SPECS
+from lat_planner.weights import (
+    WEIGHT_NAMES,
+    CostFunctionParameters,
+    DesiredCostFunctionParameters,
+)
 from numpy.typing import ArrayLike, NDArray
 
 VARIABLE_NAMES = (
@@ -55,9 +60,17 @@ def scaled_like(
     """``cfp`` with all weights scaled so that w_kappa_ddot equals the DCFP's.
 
     The paper reports tuned weights this way (Table 2) so that they compare
-    with the DCFP; the planner's behaviour does not change.
+    with the DCFP; the planner's behaviour does not change. If the scaled
+    weights would leave the planner node's parameter ranges (a search at the
+    corner of the box times a large DCFP weight), ``cfp`` is kept as it is,
+    so that tuned.yaml always loads.
     """
     factor = dcfp.w_curvature_accel / cfp.w_curvature_accel
     if not math.isfinite(factor) or factor <= 0:
         return cfp
-    return cfp.scaled(factor)
+    scaled = cfp.scaled(factor)
+    for name, value in zip(WEIGHT_NAMES, scaled.as_tuple(), strict=False):
+        spec = PARAMETER_SPECS[name]
+        if not spec.low < value <= spec.high:
+            return cfp
+    return scaled

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import math
 import platform
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
 from lat_planner.vehicle_model import STATE_NAMES
 from lat_planner.weights import CostFunctionParameters
 from lat_sim.closed_loop import ClosedLoopResult, simulate_section
@@ -28,24 +28,16 @@ def write_params_file(
 ) -> None:
     """A ROS 2 parameter file for the lat_planner node with the tuned CFP."""
     first = sections[0]
-    values = {
-        **asdict(cfp),
-        "u_min": first.u_min,
-        "u_max": first.u_max,
-        "horizon_steps": first.horizon_steps,
-        "sample_time": first.ts,
-    }
-    lines = [f"{PLANNER_NODE}:", "  ros__parameters:"]
-    for name, value in values.items():
-        if isinstance(value, float) and math.isinf(value):
-            text = ".inf" if value > 0 else "-.inf"
-        elif isinstance(value, float):
-            text = repr(value)
-        else:
-            text = str(value)
-        lines.append(f"    {name}: {text}")
+    parameters = PlannerParameters.from_cfp(
+        cfp,
+        u_min=first.u_min,
+        u_max=first.u_max,
+        horizon_steps=first.horizon_steps,
+        sample_time=first.ts,
+    )
     path.write_text(
-        "# Tuned by lat_tuner tune; weights scaled like the DCFP.\n" + "\n".join(lines) + "\n"
+        "# Tuned by lat_tuner tune; weights scaled like the DCFP.\n"
+        + parameters_yaml(parameters, PLANNER_NODE)
     )
 
 

@@ -21,6 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from lat_planner.planner_parameters import yaml_value
 from lat_planner.weights import WEIGHT_NAMES, DesiredCostFunctionParameters
 from lat_sim.section import PreparedSection
 from numpy.typing import NDArray
@@ -48,15 +49,13 @@ def _remaps(namespace: str) -> list[str]:
 
 def planner_executable() -> Path:
     """The planner where ``ros2 run lat_planner planner`` finds it."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    from lat_planner.errors import PlannerError
+    from lat_planner.node import planner_executable as installed_planner
 
     try:
-        return Path(get_package_prefix("lat_planner")) / "lib" / "lat_planner" / "planner"
-    except PackageNotFoundError as err:
-        raise TunerError(
-            "the ros backend needs the built workspace: run `make setup` and "
-            "`. install/setup.sh` (lat_planner is not in the ament index)"
-        ) from err
+        return installed_planner()
+    except PlannerError as err:
+        raise TunerError(f"the ros backend needs the built workspace: {err}") from err
 
 
 class RosBackend:
@@ -86,7 +85,7 @@ class RosBackend:
         try:
             for i in range(workers):
                 namespace = f"/lat_tuner_w{i}"
-                params = [x for k, v in settings.items() for x in ("-p", f"{k}:={_yaml(v)}")]
+                params = [x for k, v in settings.items() for x in ("-p", f"{k}:={yaml_value(v)}")]
                 process = subprocess.Popen(
                     [
                         str(executable),
@@ -180,9 +179,3 @@ class RosBackend:
         import rclpy
 
         rclpy.try_shutdown(context=self.context)
-
-
-def _yaml(value: float | int) -> str:
-    if isinstance(value, float) and np.isinf(value):
-        return ".inf" if value > 0 else "-.inf"
-    return repr(value)

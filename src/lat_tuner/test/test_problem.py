@@ -32,3 +32,10 @@ def test_scaled_like_matches_the_dcfp_input_weight() -> None:
     scaled = scaled_like(cfp_from_variables([1, 2, 3, 4, 0.97]), dcfp)
     assert scaled.w_curvature_accel == pytest.approx(dcfp.w_curvature_accel)
     assert scaled.w_lateral_offset == pytest.approx(10.0 * dcfp.w_curvature_accel)
+
+
+def test_scaled_like_keeps_weights_inside_the_planner_ranges() -> None:
+    """At the corner of the box (1e8) times set J's w_kappa_ddot (8.46e4) the scaled
+    weights would leave the planner's range (1e12): the normalised CFP is kept."""
+    corner = cfp_from_variables([8.0, 0.0, 0.0, 0.0, 1.0])
+    assert scaled_like(corner, paper_dcfp("J")) == corner
