@@ -81,11 +81,10 @@ def test_track_check_names_a_nan_field_at_its_bag_time() -> None:
         check_track(LABEL, TOPIC, track, bag_ns)
 
 
-def test_track_check_needs_positive_speed() -> None:
-    speed = np.array([1.0, 1.0, -0.5])
+def test_track_check_lets_a_standstill_through() -> None:
+    speed = np.array([1.0, 0.0, -0.5])  # stopped, then rolling back: recorded data
     track = OdometryTrack([1, 2, 3], *np.zeros((3, 3)), speed, np.zeros(3))
-    with pytest.raises(BagError, match=r"at t=0\.000 s: speed -0\.5 m/s is not > 0"):
-        check_track(LABEL, TOPIC, track, track.stamp_ns)
+    check_track(LABEL, TOPIC, track, track.stamp_ns)
 
 
 def test_lane_check_names_the_bad_point() -> None:

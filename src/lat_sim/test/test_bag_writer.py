@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import LaneModel, OdometryTrack
 from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.errors import BagError
@@ -118,10 +119,44 @@ def test_writer_refuses_what_is_not_a_drive(tmp_path: Path) -> None:
 
 def test_writer_refuses_a_drive_the_reader_would_reject(tmp_path: Path) -> None:
     drive = make_drive(rows=10)
-    slow = with_speed(drive.odometry, 3, 0.0)
+    bad = with_speed(drive.odometry, 3, math.nan)
     t_s = drive.odometry.stamp_ns[3] / NS
-    with pytest.raises(BagError, match=f"/vehicle/odom {at(t_s)}: speed 0.0 m/s is not > 0"):
-        write_raw_bag(tmp_path / "bag", (slow, drive.lanes))
+    with pytest.raises(BagError, match=f"/vehicle/odom {at(t_s)}: speed_mps is nan"):
+        write_raw_bag(tmp_path / "bag", (bad, drive.lanes))
+    assert not (tmp_path / "bag").exists()
+
+
+def test_writer_writes_a_standstill_that_reads_back(tmp_path: Path) -> None:
+    """A full stop is recorded data (prepare splits there), not a fault of the drive."""
+    drive = make_drive(rows=10)
+    stopped = with_speed(with_speed(drive.odometry, 4, 0.0), 5, 0.0)
+    path = write_raw_bag(tmp_path / "bag", (stopped, drive.lanes))
+    back = read_raw_bag(path)
+    np.testing.assert_array_equal(back.odometry.speed_mps, stopped.speed_mps)
+
+
+def test_writer_leaves_no_partial_bag_when_interrupted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C while the messages are written: the bag folder is removed, the interrupt goes on."""
+    import lat_sim.data.bag_writer as bag_writer
+
+    calls = []
+
+    def interrupt_on_third(*args: object, **kwargs: object) -> bytes:
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    store = bag_writer.jazzy_typestore()
+    real = store.serialize_cdr
+    monkeypatch.setattr(
+        type(store), "serialize_cdr", lambda self, *a, **k: interrupt_on_third(*a, **k)
+    )
+    with pytest.raises(KeyboardInterrupt):
+        write_raw_bag(tmp_path / "bag", make_drive(rows=10))
+    assert len(calls) == 3
     assert not (tmp_path / "bag").exists()
 
 

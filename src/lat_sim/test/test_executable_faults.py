@@ -3,9 +3,8 @@ looks) on bad arguments and bad inputs: exactly one line on stderr, no traceback
 non-zero exit (DESIGN section 7); ``prepare`` interrupted while its bags load, and two
 ``prepare`` runs into one output folder.
 
-The runs go two at a time (each spends most of a second importing). A case marked
-``known`` fails today in a file outside this change; it is an xfail(strict) that turns
-into a failure once fixed, to be unmarked then.
+``make_bag`` and ``make_dataset`` interrupted leave nothing behind either. The runs go
+two at a time (each spends most of a second importing).
 """
 
 from __future__ import annotations
@@ -43,10 +42,6 @@ def executable(name: str) -> Path:
     return Path(prefix) / "lib" / "lat_sim" / name
 
 
-def _known(reason: str) -> pytest.MarkDecorator:
-    return pytest.mark.xfail(strict=True, reason=f"outside this change: {reason}")
-
-
 # (executable, arguments with {placeholders} of the inputs fixture); ``o`` is a new
 # folder of the case's own.
 CASES = [
@@ -67,6 +62,7 @@ CASES = [
     ("prepare", ["{bag}", "-o", "{dangling_link}"]),
     ("prepare", ["{bag}", "-o", "{foreign_dir}"]),
     ("prepare", ["-o", "{o}"]),
+    ("prepare", ["{bag}", "-o", "{o}", "--seed", "-1"]),
     # evaluate: missing, garbage, truncated and inconsistent sections; bad numbers
     ("evaluate", ["--prepared", "{missing}", *GOOD_CFP, *GOOD_DCFP]),
     ("evaluate", ["--prepared", "{garbage_npz}", *GOOD_CFP, *GOOD_DCFP]),
@@ -84,51 +80,42 @@ CASES = [
     ("make_bag", ["udacity", "-o", "{o}", "--source", "{missing}"]),
     ("make_bag", ["comma", "-o", "{o}", "--source", "{garbage_npz}"]),
     ("make_bag", ["bogus", "-o", "{o}"]),
-    pytest.param(
-        "make_bag",
-        ["synthetic", "-o", "{o}", "--duration", "nan"],
-        marks=_known("make_bag.py lets --duration nan through (nan <= 5 is False)"),
-    ),
-    pytest.param(
-        "make_bag",
-        ["synthetic", "-o", "{o}", "--duration", "6", "--lane-rate", "nan"],
-        marks=_known("make_bag.py lets --lane-rate nan through (nan <= 0 is False)"),
-    ),
-    pytest.param(
-        "make_bag",
-        ["synthetic", "-o", "{o}", "--duration", "6", "--seed", "-1"],
-        marks=_known("make_bag.py: a negative --seed reaches np.random.default_rng"),
-    ),
-    pytest.param(
-        "make_bag",
-        ["synthetic", "-o", "{tmp}/" + LONG, "--duration", "6"],
-        marks=_known("bag_writer.py: path.exists() raises OSError (name too long), uncaught"),
-    ),
+    ("make_bag", ["synthetic", "-o", "{o}", "--duration", "nan"]),
+    ("make_bag", ["synthetic", "-o", "{o}", "--duration", "6", "--lane-rate", "nan"]),
+    ("make_bag", ["synthetic", "-o", "{o}", "--duration", "6", "--seed", "-1"]),
+    ("make_bag", ["synthetic", "-o", "{tmp}/" + LONG, "--duration", "6"]),
+    ("make_bag", ["synthetic", "-o", "{o}", "--duration", "inf"]),
     # synthesize
     ("synthesize", ["-o", "{a_file}", "--count", "1"]),
     ("synthesize", ["-o", "{a_file}/out", "--count", "1"]),
     ("synthesize", ["-o", "{tmp}/" + LONG, "--count", "1"]),
     ("synthesize", ["-o", "{o}", "--count", "0"]),
     ("synthesize", ["-o", "{o}", "--u-bound", "-1"]),
-    pytest.param(
-        "synthesize",
-        ["-o", "{o}", "--count", "1", "--seed", "-1"],
-        marks=_known("synthesize.py: a negative --seed reaches np.random.default_rng"),
-    ),
-    pytest.param(
-        "synthesize",
-        ["-o", "{o}", "--count", "1", "--max-duration", "inf"],
-        marks=_known("synthesize.py lets --max-duration inf through"),
-    ),
+    ("synthesize", ["-o", "{o}", "--count", "1", "--seed", "-1"]),
+    ("synthesize", ["-o", "{o}", "--count", "1", "--max-duration", "inf"]),
+    ("synthesize", ["-o", "{o}", "--count", "1", "--min-duration", "nan"]),
     # make_dataset (only cases that stop before the data is made)
     ("make_dataset", ["-o", "{a_file}"]),
     ("make_dataset", ["-o", "{dataset}"]),
     ("make_dataset", ["-o", "{o}", "--duration", "x"]),
-    pytest.param(
-        "make_dataset",
-        ["-o", "{o}", "--seed", "-1"],
-        marks=_known("make_dataset.py: a negative --seed reaches np.random.default_rng"),
-    ),
+    ("make_dataset", ["-o", "{o}", "--seed", "-1"]),
+    ("make_dataset", ["-o", "{o}", "--duration", "0"]),
+    ("make_dataset", ["-o", "{o}", "--duration", "nan"]),
+    ("make_dataset", ["-o", "{tmp}/" + LONG]),
+    # replay and play (the ROS executables): bad numbers and inputs, before any DDS starts
+    ("replay", ["{missing}", *GOOD_DCFP]),
+    ("replay", ["{garbage_npz}", *GOOD_DCFP]),
+    ("replay", ["{npz}", "--dcfp", "1,2"]),
+    ("replay", ["{npz}", *GOOD_DCFP, "--timeout", "nan"]),
+    ("replay", ["{npz}", *GOOD_DCFP, "--connect-timeout", "-1"]),
+    ("replay", ["{npz}", *GOOD_DCFP, "--rate", "0"]),
+    ("replay", ["{npz}", *GOOD_DCFP, "--max-steps", "0"]),
+    ("replay", ["{npz}", *GOOD_DCFP, "--record", "{a_file}"]),
+    ("sim", ["{npz}", *GOOD_DCFP, "--timeout", "inf"]),
+    ("play", ["{bag}", "--timeout", "0"]),
+    ("play", ["{bag}", "--max-steps", "x"]),
+    ("play", ["{bag}", "--rate", "-2"]),
+    ("play", ["{bag}", "--record", "{a_file}"]),
     # the dispatcher
     ("lat_sim", ["bogus"]),
     ("lat_sim", ["prepare", "{missing}", "-o", "{o}"]),
@@ -269,3 +256,52 @@ def test_prepare_interrupted_while_loading_and_a_second_prepare_meanwhile(
     assert first.returncode == 130
     assert err == "lat_sim prepare: error: interrupted; the output is as it was\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bags"]
+
+
+def _interrupted(args: list[str], wait_for: Path, timeout_s: float = 60.0) -> tuple[int, str]:
+    """Run an executable, Ctrl-C (SIGINT) it once ``wait_for`` exists, return (status, stderr)."""
+    process = subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    try:
+        _wait_for_path(wait_for, process, timeout_s)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    return process.returncode, err
+
+
+def _wait_for_path(path: Path, process: subprocess.Popen, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while not path.exists():
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < end, f"{path} did not appear"
+        time.sleep(0.005)
+
+
+def test_make_bag_interrupted_while_writing_leaves_no_partial_bag(tmp_path: Path) -> None:
+    """Ctrl-C once the bag folder exists (the messages are being written): exit 130, one
+    line, and the folder gone (a partial bag would read as a shorter drive)."""
+    bag = tmp_path / "bag"
+    args = [str(executable("make_bag")), "synthetic", "-o", str(bag), "--duration", "3000"]
+    status, err = _interrupted(args, bag)
+    assert status == 130, err
+    assert err == f"lat_sim make_bag: error: interrupted; {bag} was not written\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_make_dataset_interrupted_keeps_nothing(tmp_path: Path) -> None:
+    """Ctrl-C once the first bag is being written: exit 130, one line, no bags kept (a
+    dataset is made whole or not at all, and a second run is not refused for a partial one)."""
+    out = tmp_path / "dataset"
+    args = [str(executable("make_dataset")), "-o", str(out), "--duration", "400"]
+    status, err = _interrupted(args, out / "bags" / "drive_000")
+    assert status == 130, err
+    assert err == f"lat_sim make_dataset: error: interrupted; nothing kept in {out}\n"
+    assert not (out / "bags").exists() and not (out / "prepared").exists()

@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
 from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.data.drives import (
     CALIBRATED_ODOMETRY_NOISE,
@@ -35,10 +35,10 @@ def build_parser() -> OneLineArgumentParser:
     parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("kind", choices=("synthetic", "udacity", "comma"))
     parser.add_argument("-o", "--output", required=True, type=Path, metavar="BAG")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed_argument, default=0)
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    parser.add_argument("--duration", type=float, default=120.0, help="synthetic only, s")
-    parser.add_argument("--lane-rate", type=float, default=10.0, help="lane models per s")
+    parser.add_argument("--duration", type=finite_float, default=120.0, help="synthetic only, s")
+    parser.add_argument("--lane-rate", type=finite_float, default=10.0, help="lane models per s")
     parser.add_argument("--source", type=Path, help="real drive file/folder (default: data/real)")
     parser.add_argument(
         "--exact-odometry",
@@ -85,6 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except SimError as err:
         fail(PROG, str(err))
+    except KeyboardInterrupt:
+        # write_raw_bag removes the partial bag before the interrupt reaches here.
+        fail(PROG, f"interrupted; {args.output} was not written", 130)
     print(path)
     return 0
 

@@ -18,6 +18,7 @@ Example::
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from lat_sim.cli import prepare as prepare_cli
-from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
 from lat_sim.closed_loop.section import load_sections
 from lat_sim.data.bag_types import RawDrive
 from lat_sim.data.bag_writer import write_raw_bag
@@ -75,35 +76,58 @@ def dataset_drives(
     return drives
 
 
+def _make(
+    seed: int, duration_s: float, bags_dir: Path, prepared_dir: Path
+) -> tuple[int, list[Path], float, float]:
+    """Write the drives as bags and prepare them: (prepare's status, bags, seconds each)."""
+    bags: list[Path] = []
+    start = time.perf_counter()
+    try:
+        for drive in dataset_drives(seed, duration_s):
+            bags.append(write_raw_bag(bags_dir / f"drive_{len(bags):03d}", drive))
+    except SimError as err:
+        shutil.rmtree(bags_dir, ignore_errors=True)
+        fail(PROG, str(err))
+    made = time.perf_counter() - start
+    start = time.perf_counter()
+    try:
+        status = prepare_cli.main(
+            [*map(str, bags), "-o", str(prepared_dir), "--split", "--seed", str(seed)]
+        )
+    except SystemExit:  # prepare said why on stderr (e.g. interrupted); its output is as was
+        shutil.rmtree(bags_dir, ignore_errors=True)
+        raise
+    return status, bags, made, time.perf_counter() - start
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--output", required=True, type=Path, metavar="DIR")
-    parser.add_argument("--seed", type=int, default=2025)
+    parser.add_argument("--seed", type=seed_argument, default=2025)
     parser.add_argument(
         "--duration",
-        type=float,
+        type=finite_float,
         default=PAPER_DURATION_S,
         metavar="S",
         help="total section duration to reach (default 927 s, as the paper)",
     )
     args = parser.parse_args(argv)
+    if not args.duration > 0.0:
+        parser.error(f"--duration must be > 0 s, got {args.duration}")
     bags_dir, prepared_dir = args.output / "bags", args.output / "prepared"
-    if bags_dir.exists() or prepared_dir.exists():
-        fail(PROG, f"{args.output} already holds a dataset; remove it first")
-    bags = []
-    start = time.perf_counter()
     try:
-        for drive in dataset_drives(args.seed, args.duration):
-            bags.append(write_raw_bag(bags_dir / f"drive_{len(bags):03d}", drive))
-    except SimError as err:
-        fail(PROG, str(err))
-    made = time.perf_counter() - start
-    start = time.perf_counter()
-    status = prepare_cli.main(
-        [*map(str, bags), "-o", str(prepared_dir), "--split", "--seed", str(args.seed)]
-    )
-    prepared = time.perf_counter() - start
+        if bags_dir.exists() or prepared_dir.exists():
+            fail(PROG, f"{args.output} already holds a dataset; remove it first")
+    except OSError as err:
+        fail(PROG, f"cannot use {args.output}: {err.strerror or err}")
+    try:
+        status, bags, made, prepared = _make(args.seed, args.duration, bags_dir, prepared_dir)
+    except KeyboardInterrupt:
+        # A dataset is made whole or not at all: the bags of an interrupted run go.
+        shutil.rmtree(bags_dir, ignore_errors=True)
+        fail(PROG, f"interrupted; nothing kept in {args.output}", 130)
     if status != 0:
+        shutil.rmtree(bags_dir, ignore_errors=True)
         return status
     sections = load_sections([prepared_dir / "train", prepared_dir / "test"])
     durations = np.array([(s.steps - 1) * s.ts for s in sections])

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from rclpy.utilities import remove_ros_args
 
-from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, positive_float, positive_int
 from lat_sim.cli.ros_session import ros_session
 from lat_sim.data.bag_types import BagTopics
 
@@ -32,12 +32,14 @@ def build_parser(prog: str = PROG) -> OneLineArgumentParser:
     parser.add_argument("bag", type=Path, metavar="BAG", help="raw bag (rosbag2 MCAP or sqlite3)")
     parser.add_argument("--record", type=Path, default=None, metavar="OUT_BAG")
     parser.add_argument(
-        "--rate", type=float, default=None, help="1 = real time (default: lock-step)"
+        "--rate", type=positive_float, default=None, help="1 = real time (default: lock-step)"
     )
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    parser.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait per step")
-    parser.add_argument("--connect-timeout", type=float, default=20.0, metavar="S")
-    parser.add_argument("--max-steps", type=int, default=None, metavar="K")
+    parser.add_argument(
+        "--timeout", type=positive_float, default=5.0, metavar="S", help="wait per step"
+    )
+    parser.add_argument("--connect-timeout", type=positive_float, default=20.0, metavar="S")
+    parser.add_argument("--max-steps", type=positive_int, default=None, metavar="K")
     parser.add_argument("--odom-topic", default=BagTopics().odometry)
     parser.add_argument("--lane-topic", default=BagTopics().lane_model)
     parser.add_argument("--frame", default=BagTopics().frame)
@@ -48,10 +50,6 @@ def build_parser(prog: str = PROG) -> OneLineArgumentParser:
 def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     full = ["play", *(sys.argv[1:] if argv is None else argv)]
     args = build_parser(prog).parse_args(remove_ros_args(full)[1:])
-    if args.rate is not None and not args.rate > 0:
-        fail(prog, f"--rate must be > 0, got {args.rate}", 2)
-    if args.max_steps is not None and args.max_steps < 1:
-        fail(prog, f"--max-steps must be >= 1, got {args.max_steps}", 2)
     if args.record is not None and args.record.exists():
         fail(prog, f"--record {args.record}: exists already, not overwriting", 2)
     from lat_sim.ros.play import PlayNode

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from lat_planner.planner_parameters import PARAMETER_SPECS
 
-from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
 from lat_sim.closed_loop.section import PreparedSection, save_section
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import BagTopics
@@ -54,15 +54,17 @@ def build_parser() -> OneLineArgumentParser:
     parser.add_argument("--split", action="store_true", help="write DIR/train and DIR/test")
     parser.add_argument(
         "--test-fraction",
-        type=_finite,
+        type=finite_float,
         default=PAPER_TEST_FRACTION,
         help=f"test share of the duration (default {PAPER_TEST_FRACTION:.4f}, the paper's 132/927)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the split search")
-    parser.add_argument("--ts", type=_finite, default=0.1, help="sample time Ts, s (default 0.1)")
+    parser.add_argument("--seed", type=seed_argument, default=0, help="seed of the split search")
+    parser.add_argument(
+        "--ts", type=finite_float, default=0.1, help="sample time Ts, s (default 0.1)"
+    )
     parser.add_argument("--horizon", type=int, default=30, help="planning horizon N (default 30)")
-    parser.add_argument("--min-section", type=_finite, default=6.0, metavar="S")
-    parser.add_argument("--max-section", type=_finite, default=60.0, metavar="S")
+    parser.add_argument("--min-section", type=finite_float, default=6.0, metavar="S")
+    parser.add_argument("--max-section", type=finite_float, default=60.0, metavar="S")
     parser.add_argument("--u-min", type=float, default=-math.inf, help="kappa_ddot lower bound")
     parser.add_argument("--u-max", type=float, default=math.inf, help="kappa_ddot upper bound")
     parser.add_argument("--odom-topic", default="/vehicle/odom")
@@ -74,16 +76,6 @@ def build_parser() -> OneLineArgumentParser:
         help="replace the prepared output already in DIR (whole, once the new one is written)",
     )
     return parser
-
-
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-    return value
 
 
 def _check_arguments(parser: OneLineArgumentParser, args: argparse.Namespace) -> None:

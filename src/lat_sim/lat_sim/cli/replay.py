@@ -24,7 +24,13 @@ from pathlib import Path
 
 from rclpy.utilities import remove_ros_args
 
-from lat_sim.cli.arguments import OneLineArgumentParser, dcfp_argument, fail
+from lat_sim.cli.arguments import (
+    OneLineArgumentParser,
+    dcfp_argument,
+    fail,
+    positive_float,
+    positive_int,
+)
 from lat_sim.cli.evaluate import format_table
 from lat_sim.cli.ros_session import ros_session
 from lat_sim.data.inputs import load_drive_sections
@@ -50,18 +56,18 @@ def build_parser(prog: str = PROG) -> OneLineArgumentParser:
     )
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.add_argument(
-        "--timeout", type=float, default=5.0, metavar="S", help="wait per step (default 5)"
+        "--timeout", type=positive_float, default=5.0, metavar="S", help="wait per step (default 5)"
     )
     parser.add_argument(
         "--connect-timeout",
-        type=float,
+        type=positive_float,
         default=20.0,
         metavar="S",
         help="wait for the planner (default 20)",
     )
     parser.add_argument(
         "--rate",
-        type=float,
+        type=positive_float,
         default=None,
         help="pace: 1 = real time (default: as fast as possible)",
     )
@@ -73,7 +79,11 @@ def build_parser(prog: str = PROG) -> OneLineArgumentParser:
         help="write an MCAP bag of all traffic",
     )
     parser.add_argument(
-        "--max-steps", type=int, default=None, metavar="K", help="first K rows of each section only"
+        "--max-steps",
+        type=positive_int,
+        default=None,
+        metavar="K",
+        help="first K rows of each section only",
     )
     parser.add_argument(
         "--planner-node",
@@ -92,8 +102,8 @@ def build_parser(prog: str = PROG) -> OneLineArgumentParser:
 def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     full = ["replay", *(sys.argv[1:] if argv is None else argv)]
     args = build_parser(prog).parse_args(remove_ros_args(full)[1:])
-    if args.rate is not None and not args.rate > 0:
-        fail(prog, f"--rate must be > 0, got {args.rate}", 2)
+    if args.record is not None and args.record.exists():
+        fail(prog, f"--record {args.record}: exists already, not overwriting", 2)
     from lat_sim.ros import sim_node
 
     try:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
 from lat_sim.closed_loop.section import save_section
 from lat_sim.data.synthetic import random_sections
 
@@ -23,10 +23,10 @@ PROG = "lat_sim synthesize"
 def main(argv: Sequence[str] | None = None) -> int:
     parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--output", required=True, type=Path, metavar="DIR")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed_argument, default=0)
     parser.add_argument("--count", type=int, default=8, help="number of sections (default 8)")
-    parser.add_argument("--min-duration", type=float, default=6.0, metavar="S")
-    parser.add_argument("--max-duration", type=float, default=60.0, metavar="S")
+    parser.add_argument("--min-duration", type=finite_float, default=6.0, metavar="S")
+    parser.add_argument("--max-duration", type=finite_float, default=60.0, metavar="S")
     parser.add_argument(
         "--u-bound",
         type=float,

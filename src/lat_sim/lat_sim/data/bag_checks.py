@@ -1,8 +1,9 @@
 """The raw-bag contract (DESIGN section 3) as checks that the reader and the writer share.
 
 What the contract asks of the values: header stamps strictly increasing per topic and
-within the range a header holds, every used field finite, speed > 0, poses in the
-bag's frame, at least 2 points per lane model. The writer applies these checks before it
+within the range a header holds, every used field finite (a speed of 0 or below is a
+standstill, which ``prepare`` splits sections at, not a fault), poses in the bag's
+frame, at least 2 points per lane model. The writer applies these checks before it
 writes, so that every bag it writes reads back; the reader applies them to what it
 decoded. Each failure is a :class:`~lat_sim.errors.BagError` whose message names the bag,
 the topic and the bag time of the message (``t=12.300 s``).
@@ -88,7 +89,11 @@ def check_stamp_range(label: str, topic: str, stamps: NDArray[np.int64]) -> None
 
 
 def check_track(label: str, topic: str, track: OdometryTrack, bag_ns: NDArray[np.int64]) -> None:
-    """Raise BagError for the first row that is not finite, not later, or not driving."""
+    """Raise BagError for the first row that is not finite or not later than the one before.
+
+    Any finite speed passes: a standstill (0, or a reversing speed) is recorded data,
+    and ``prepare`` splits sections there (DESIGN section 3).
+    """
     for name in TRACK_FLOAT_FIELDS:
         values = getattr(track, name)
         bad = np.flatnonzero(~np.isfinite(values))
@@ -96,12 +101,6 @@ def check_track(label: str, topic: str, track: OdometryTrack, bag_ns: NDArray[np
             i = int(bad[0])
             raise contract_error(label, topic, bag_ns[i], f"{name} is {values[i]}")
     check_increasing(label, topic, track.stamp_ns, bag_ns)
-    slow = np.flatnonzero(~(track.speed_mps > 0.0))
-    if slow.size:
-        i = int(slow[0])
-        raise contract_error(
-            label, topic, bag_ns[i], f"speed {track.speed_mps[i]} m/s is not > 0 (twist.linear.x)"
-        )
 
 
 def check_lane(label: str, topic: str, lane: LaneModel, bag_ns: int) -> None:

@@ -90,7 +90,11 @@ def write_raw_bag(
         raise BagError(f"{label}: storage {storage!r} is not one of {', '.join(STORAGES)}")
     if compress and plugin != StoragePlugin.MCAP:
         raise BagError(f"{label}: compression is for MCAP bags, not {storage}")
-    if path.exists():
+    try:
+        exists = path.exists()
+    except OSError as err:  # e.g. a name longer than the file system takes
+        raise BagError(f"{label}: {err.strerror or err}") from err
+    if exists:
         raise BagError(f"{label}: it exists already, not overwriting")
     _check_drive(label, topics, odometry, lanes)
 
@@ -119,6 +123,9 @@ def write_raw_bag(
         # The path did not exist before, so whatever is there now was made by this call.
         shutil.rmtree(path, ignore_errors=True)
         raise BagError(f"{label}: {err}") from err
+    except BaseException:  # Ctrl-C or an exit: no partial bag is left behind either
+        shutil.rmtree(path, ignore_errors=True)
+        raise
     return path
 
 
