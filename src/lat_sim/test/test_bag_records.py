@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from lat_sim.data.bag_reader import read_raw_bag
-from lat_sim.data.bag_records import read_topic_records
+from lat_sim.data.bag_records import TopicRecords, read_into, read_topic_records
 from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.errors import BagError
 
@@ -77,6 +77,27 @@ def test_records_keep_wanted_topics_and_every_type(tmp_path: Path) -> None:
     assert list(records.messages) == [ODOM]
     assert [bag_ns for bag_ns, _ in records.messages[ODOM]] == [stamp(k) for k in range(6)]
     assert not records.truncated and records.warnings == []
+
+
+def test_a_topic_with_a_sink_goes_to_it_and_is_not_kept(tmp_path: Path) -> None:
+    """The reader decodes in sinks so that a long bag's bytes are never all held."""
+    bag = write_messages(tmp_path / "bag", good_messages())
+    seen: list[int] = []
+    records = read_into(bag, TopicRecords([ODOM, LANE], {LANE: lambda t, _: seen.append(t)}))
+    assert records.messages[LANE] == [] and records.counts[LANE] == len(seen) > 0
+    assert len(records.messages[ODOM]) == records.counts[ODOM] == 6
+    plain = read_topic_records(bag, [LANE])
+    assert seen == [bag_ns for bag_ns, _ in plain.messages[LANE]]
+
+
+def test_an_error_of_a_sink_ends_the_read_and_is_not_a_truncation(tmp_path: Path) -> None:
+    bag = write_messages(tmp_path / "bag", good_messages())
+
+    def refuse(bag_ns: int, _: bytes) -> None:
+        raise BagError(f"cannot take the message at {bag_ns}")
+
+    with pytest.raises(BagError, match="cannot take the message at"):
+        read_into(bag, TopicRecords([ODOM], {ODOM: refuse}))
 
 
 def test_single_mcap_file_reads_like_its_directory(tmp_path: Path) -> None:

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lat_sim.data.bag_types import DEFAULT_TOPICS, BagTopics, LaneModel, OdometryTrack
+from lat_sim.data.bag_types import (
+    DEFAULT_TOPICS,
+    BagTopics,
+    LaneModel,
+    OdometryTrack,
+    PackedLaneModels,
+    lane_stamps_ns,
+)
 from lat_sim.errors import BagError, SimError
 
 
@@ -80,3 +87,37 @@ def test_topics_must_differ() -> None:
 def test_frame_must_be_set() -> None:
     with pytest.raises(BagError, match="frame must not be empty"):
         BagTopics(frame="")
+
+
+def _packed() -> tuple[list[LaneModel], PackedLaneModels]:
+    rng = np.random.default_rng(4)
+    lanes = [
+        LaneModel(10 * (i + 1), rng.normal(size=(count, 2)), rng.normal(size=count), "map")
+        for i, count in enumerate((2, 5, 3))
+    ]
+    points = np.concatenate([np.column_stack([x.points_xy, x.headings_rad]) for x in lanes])
+    offsets = np.array([0, 2, 7, 10])
+    return lanes, PackedLaneModels(np.array([10, 20, 30]), offsets, points, "map")
+
+
+def test_packed_lane_models_index_as_a_list_of_lane_models_does() -> None:
+    lanes, packed = _packed()
+    assert len(packed) == 3
+    np.testing.assert_array_equal(lane_stamps_ns(packed), [10, 20, 30])
+    np.testing.assert_array_equal(lane_stamps_ns(lanes), [10, 20, 30])
+    for i in (0, 1, 2, -1, -3):
+        got, want = packed[i], lanes[i]
+        assert (got.stamp_ns, got.frame_id) == (want.stamp_ns, want.frame_id)
+        np.testing.assert_array_equal(got.points_xy, want.points_xy)
+        np.testing.assert_array_equal(got.headings_rad, want.headings_rad)
+    assert [x.stamp_ns for x in packed[1:]] == [20, 30]
+    assert [x.stamp_ns for x in packed] == [10, 20, 30]
+    with pytest.raises(IndexError):
+        packed[3]
+
+
+def test_packed_lane_models_refuse_offsets_that_do_not_fit() -> None:
+    with pytest.raises(BagError, match=r"3 stamps need 4 offsets"):
+        PackedLaneModels(np.array([10, 20, 30]), np.array([0, 2, 7]), np.zeros((7, 3)))
+    with pytest.raises(BagError, match=r"\(offsets\[-1\], 3\) points"):
+        PackedLaneModels(np.array([10, 20, 30]), np.array([0, 2, 7, 10]), np.zeros((9, 3)))

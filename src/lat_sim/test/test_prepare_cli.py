@@ -101,11 +101,16 @@ def cached_prepare(monkeypatch: pytest.MonkeyPatch) -> None:
     and preparing the same bags again costs seconds."""
     prepare = prepare_cli.prepare_drive
 
-    def remembered(drive, name, options, **kwargs):
+    def remembered(drive, name, options, *, on_section=None, **kwargs):
         key = (str(drive.source), name)
         if key not in _PREPARED:
             _PREPARED[key] = prepare(drive, name, options, **kwargs)
-        return _PREPARED[key]
+        prepared = _PREPARED[key]
+        if on_section is None:
+            return prepared
+        for section in prepared.sections:  # as prepare_drive hands them over
+            on_section(section)
+        return prepared._replace(sections=[])
 
     monkeypatch.setattr(prepare_cli, "prepare_drive", remembered)
 

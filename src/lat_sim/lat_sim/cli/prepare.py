@@ -41,7 +41,12 @@ from lat_sim.data.output_folder import (
     staged_folder,
 )
 from lat_sim.data.prepare import PrepareOptions, prepare_drive, section_names
-from lat_sim.data.split import PAPER_TEST_FRACTION, duration_s, split_sections
+from lat_sim.data.split import (
+    PAPER_TEST_FRACTION,
+    SectionDigest,
+    duration_s,
+    split_sections,
+)
 from lat_sim.errors import SimError
 
 PROG = "lat_sim prepare"
@@ -159,43 +164,60 @@ def _error_line(text: str) -> str:
 
 
 def _prepare_bags(
-    args: argparse.Namespace, topics: BagTopics, options: PrepareOptions, stems: list[str]
-) -> tuple[list[PreparedSection], list[dict[str, object]], int]:
-    """Sections of every bag; a bag that fails is one line on stderr. If no bag gives a
-    section, the last failure is the (one-line) error that ends the run."""
-    sections: list[PreparedSection] = []
+    args: argparse.Namespace,
+    topics: BagTopics,
+    options: PrepareOptions,
+    stems: list[str],
+    staging: Path,
+) -> tuple[list[SectionDigest], list[dict[str, object]], int]:
+    """Sections of every bag, each written to ``staging`` as soon as it is made (a long
+    drive's sections are never all held); a bag that fails is one line on stderr. If no
+    bag gives a section, the last failure is the (one-line) error that ends the run."""
+    digests: list[SectionDigest] = []
     reports: list[dict[str, object]] = []
     failures = 0
+
+    def write(section: PreparedSection) -> None:
+        save_section(section, staging / f"{section.name}.npz")
+        digests.append(SectionDigest.of(section))
+
     for i, (bag, stem) in enumerate(zip(args.bags, stems, strict=True)):
         try:
-            drive = read_raw_bag(bag, topics)
-            prepared = prepare_drive(drive, stem, options, lane_topic=topics.lane_model)
+            # The drive is not named here: it is freed before the next bag is read.
+            prepared = prepare_drive(
+                read_raw_bag(bag, topics),
+                stem,
+                options,
+                lane_topic=topics.lane_model,
+                on_section=write,
+            )
         except SimError as err:
             failures += 1
-            if i == len(args.bags) - 1 and not sections:
+            if i == len(args.bags) - 1 and not digests:
                 fail(PROG, f"{err}; no bag gave a section, nothing written")
             sys.stderr.write(_error_line(str(err)))
             continue
         for warning in prepared.warnings:
             sys.stderr.write(f"{PROG}: warning: {' '.join(warning.split())}\n")
-        sections.extend(prepared.sections)
         reports.append(
             {
                 "bag": str(bag),
-                "sections": [s.name for s in prepared.sections],
-                "duration_s": sum(duration_s(s) for s in prepared.sections),
+                "sections": prepared.section_names,
+                "duration_s": prepared.duration_s,
                 "invalid_rows": prepared.invalid_rows,
                 "warnings": prepared.warnings,
             }
         )
-    return sections, reports, failures
+    return digests, reports, failures
 
 
-def _write(staging: Path, groups: dict[str, list[PreparedSection]], summary: dict) -> None:
+def _group(staging: Path, groups: dict[str, list[SectionDigest]]) -> None:
+    """Move the written sections into their group folders (train/, test/)."""
     for group, members in groups.items():
+        (staging / group).mkdir()
         for section in members:
-            save_section(section, staging / group / f"{section.name}.npz")
-    atomic_write_text(staging / "prepare.json", json.dumps(summary, indent=2, default=str) + "\n")
+            name = f"{section.name}.npz"
+            os.replace(staging / name, staging / group / name)
 
 
 def _run(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
@@ -218,26 +240,30 @@ def _run(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
         target = _target(output)
         with folder_lock(target, PROG):
             _check_output(output, target, args.overwrite)
-            sections, reports, failures = _prepare_bags(args, topics, options, stems)
-            summary: dict[str, object] = {
-                "bags": reports,
-                "options": vars(args)
-                | {"bags": [str(b) for b in args.bags], "output": str(output)},
-            }
-            split = None
-            groups: dict[str, list[PreparedSection]] = {"": sections}
-            if args.split:
-                split = split_sections(sections, args.test_fraction, args.seed)
-                groups = {"train": split.train, "test": split.test}
-                summary["split"] = {
-                    "train_duration_s": split.train_duration_s,
-                    "test_duration_s": split.test_duration_s,
-                    "train": [s.name for s in split.train],
-                    "test": [s.name for s in split.test],
-                    "ks": [stat._asdict() for stat in split.statistics],
-                }
             with staged_folder(target) as staging:
-                _write(staging.path, groups, summary)
+                sections, reports, failures = _prepare_bags(
+                    args, topics, options, stems, staging.path
+                )
+                summary: dict[str, object] = {
+                    "bags": reports,
+                    "options": vars(args)
+                    | {"bags": [str(b) for b in args.bags], "output": str(output)},
+                }
+                split = None
+                if args.split:
+                    split = split_sections(sections, args.test_fraction, args.seed)
+                    _group(staging.path, {"train": split.train, "test": split.test})
+                    summary["split"] = {
+                        "train_duration_s": split.train_duration_s,
+                        "test_duration_s": split.test_duration_s,
+                        "train": [s.name for s in split.train],
+                        "test": [s.name for s in split.test],
+                        "ks": [stat._asdict() for stat in split.statistics],
+                    }
+                atomic_write_text(
+                    staging.path / "prepare.json",
+                    json.dumps(summary, indent=2, default=str) + "\n",
+                )
                 staging.commit()
     except SimError as err:
         fail(PROG, str(err))

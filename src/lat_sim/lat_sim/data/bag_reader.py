@@ -10,27 +10,28 @@ topic and the bag time of the message (``t=12.300 s``) where that applies.
 from __future__ import annotations
 
 import math
+from array import array
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from lat_planner.stamps_and_frames import join_ns, quaternion_yaw
+from numpy.typing import NDArray
 
 from lat_sim.data.bag_checks import (
     check_finite,
     check_frame,
     check_increasing,
-    check_lane,
     contract_error,
 )
-from lat_sim.data.bag_records import TopicRecords, read_topic_records
+from lat_sim.data.bag_records import TopicRecords, read_into
 from lat_sim.data.bag_types import (
     DEFAULT_TOPICS,
     LANE_MODEL_MSGTYPE,
     ODOMETRY_MSGTYPE,
     BagTopics,
-    LaneModel,
     OdometryTrack,
+    PackedLaneModels,
     RawDrive,
     jazzy_typestore,
 )
@@ -64,18 +65,20 @@ def read_raw_bag(path: str | Path, topics: BagTopics = DEFAULT_TOPICS) -> RawDri
     """
     path = Path(path)
     label = f"bag {path}"
-    records = read_topic_records(path, (topics.odometry, topics.lane_model))
-    odometry_messages = _topic_messages(label, records, topics.odometry, ODOMETRY_MSGTYPE)
-    lane_messages = _topic_messages(label, records, topics.lane_model, LANE_MODEL_MSGTYPE)
-    odometry = _odometry(label, topics, odometry_messages)
-    lanes = _lanes(label, topics, lane_messages)
-    return RawDrive(odometry, lanes, list(records.warnings), path)
+    odometry = _OdometryDecoder(label, topics)
+    lanes = _LaneDecoder(label, topics)
+    records = TopicRecords(
+        (topics.odometry, topics.lane_model), {topics.odometry: odometry, topics.lane_model: lanes}
+    )
+    odometry.types = lanes.types = records.msgtypes
+    read_into(path, records)
+    _check_topic(label, records, topics.odometry, ODOMETRY_MSGTYPE)
+    _check_topic(label, records, topics.lane_model, LANE_MODEL_MSGTYPE)
+    return RawDrive(odometry.track(), lanes.lanes(), list(records.warnings), path)
 
 
-def _topic_messages(
-    label: str, records: TopicRecords, topic: str, msgtype: str
-) -> list[tuple[int, bytes]]:
-    """The records of topic; BagError unless it is there, of msgtype, with messages."""
+def _check_topic(label: str, records: TopicRecords, topic: str, msgtype: str) -> None:
+    """BagError unless the bag has topic, of msgtype only, with messages."""
     note = " (the bag is truncated)" if records.truncated else ""
     if topic not in records.msgtypes:
         present = ", ".join(sorted(records.msgtypes)) or "none"
@@ -85,10 +88,121 @@ def _topic_messages(
         raise BagError(
             f"{label}: topic {topic} has type {', '.join(sorted(found))}, expected {msgtype}"
         )
-    messages = records.messages[topic]
-    if not messages:
+    if not records.counts[topic]:
         raise BagError(f"{label}: topic {topic} has no messages{note}")
-    return messages
+
+
+class _Decoder:
+    """Decodes one topic's messages as they are read (the bytes are not kept): the
+    memory a drive takes is what its values take, not its messages' serialised size.
+
+    A topic recorded with another type (or with two) is not decoded at all: the type
+    check after reading (:func:`_check_topic`) reports it.
+    """
+
+    msgtype = ""
+
+    def __init__(self, label: str, topics: BagTopics, topic: str) -> None:
+        self.label, self.topics, self.topic = label, topics, topic
+        self.bag_ns = array("q")
+        self.stamps = array("q")
+        self.types: dict[str, set[str]] = {}  # the records' msgtypes, as read so far
+
+    def __call__(self, bag_ns: int, data: bytes) -> None:
+        if self.types.get(self.topic) != {self.msgtype}:
+            return
+        msg = _decode(self.label, self.topic, bag_ns, data, self.msgtype)
+        check_frame(self.label, self.topic, bag_ns, msg.header.frame_id, self.topics.frame)
+        self.take(bag_ns, msg)
+        self.bag_ns.append(bag_ns)
+        self.stamps.append(join_ns(msg.header.stamp.sec, msg.header.stamp.nanosec))
+
+    def take(self, bag_ns: int, msg: Any) -> None:
+        raise NotImplementedError
+
+    def order(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.intp]]:
+        """Bag times and header stamps in bag-time order (split files may overlap), the
+        order, and the check that the stamps increase in it."""
+        bag_ns = np.frombuffer(self.bag_ns, dtype=np.int64)
+        order = np.argsort(bag_ns, kind="stable")
+        stamps = np.frombuffer(self.stamps, dtype=np.int64)[order]
+        check_increasing(self.label, self.topic, stamps, bag_ns[order])
+        return bag_ns[order], stamps, order
+
+
+class _OdometryDecoder(_Decoder):
+    msgtype = ODOMETRY_MSGTYPE
+
+    def __init__(self, label: str, topics: BagTopics) -> None:
+        super().__init__(label, topics, topics.odometry)
+        self.rows = array("d")  # x, y, yaw, speed, yaw rate of each message
+
+    def take(self, bag_ns: int, msg: Any) -> None:
+        pose, twist = msg.pose.pose, msg.twist.twist
+        values = {
+            "pose.pose.position.x": pose.position.x,
+            "pose.pose.position.y": pose.position.y,
+            "twist.twist.linear.x": twist.linear.x,
+            "twist.twist.angular.z": twist.angular.z,
+        }
+        check_finite(self.label, self.topic, bag_ns, values)
+        yaw = _yaw(self.label, self.topic, bag_ns, "pose.pose.orientation", pose.orientation)
+        self.rows.extend((pose.position.x, pose.position.y, yaw, twist.linear.x, twist.angular.z))
+
+    def track(self) -> OdometryTrack:
+        # Every value was checked finite above. Speed is not held to > 0: a recorder logs 0
+        # while the car stands, and prepare splits sections there.
+        _, stamps, order = self.order()
+        rows = np.frombuffer(self.rows, dtype=np.float64).reshape(-1, 5)[order]
+        return OdometryTrack(stamps, *rows.T, frame_id=self.topics.frame)
+
+
+class _LaneDecoder(_Decoder):
+    msgtype = LANE_MODEL_MSGTYPE
+
+    def __init__(self, label: str, topics: BagTopics) -> None:
+        super().__init__(label, topics, topics.lane_model)
+        self.counts = array("q")
+        self.points = array("d")  # x, y, heading of every point
+
+    def take(self, bag_ns: int, msg: Any) -> None:
+        topic, label, frame = self.topic, self.label, self.topics.frame
+        count = len(msg.poses)
+        if count < 2:
+            raise contract_error(
+                label, topic, bag_ns, f"lane model has {count} point(s), needs at least 2"
+            )
+        for j, stamped in enumerate(msg.poses):
+            # Poses of a Path may leave their own frame empty; if set, it must agree.
+            if stamped.header.frame_id not in ("", frame):
+                raise contract_error(
+                    label,
+                    topic,
+                    bag_ns,
+                    f"poses[{j}] frame_id {stamped.header.frame_id!r}, expected {frame!r}",
+                )
+            position = stamped.pose.position
+            name = f"poses[{j}].pose"
+            check_finite(
+                label,
+                topic,
+                bag_ns,
+                {f"{name}.position.x": position.x, f"{name}.position.y": position.y},
+            )
+            heading = _yaw(label, topic, bag_ns, f"{name}.orientation", stamped.pose.orientation)
+            self.points.extend((position.x, position.y, heading))
+        self.counts.append(count)
+
+    def lanes(self) -> PackedLaneModels:
+        _, stamps, order = self.order()
+        counts = np.frombuffer(self.counts, dtype=np.int64)
+        starts = np.concatenate(([0], np.cumsum(counts)))
+        points = np.frombuffer(self.points, dtype=np.float64).reshape(-1, 3)
+        if not np.array_equal(order, np.arange(order.size)):  # files out of order: regroup
+            points = np.concatenate([points[starts[i] : starts[i + 1]] for i in order])
+            counts = counts[order]
+        offsets = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+        return PackedLaneModels(stamps, offsets, points, frame_id=self.topics.frame)
 
 
 def _decode(label: str, topic: str, bag_ns: int, data: bytes, msgtype: str) -> Any:
@@ -107,66 +221,3 @@ def _yaw(label: str, topic: str, bag_ns: int, name: str, q: Any) -> float:
             label, topic, bag_ns, f"{name} has norm {norm:.6g}, not a unit quaternion"
         )
     return quaternion_yaw(q.x, q.y, q.z, q.w)
-
-
-def _odometry(label: str, topics: BagTopics, messages: list[tuple[int, bytes]]) -> OdometryTrack:
-    topic = topics.odometry
-    count = len(messages)
-    bag_ns = np.array([record[0] for record in messages], dtype=np.int64)
-    stamps = np.empty(count, dtype=np.int64)
-    rows = np.empty((count, 5), dtype=np.float64)
-    for i, (t_ns, data) in enumerate(messages):
-        msg = _decode(label, topic, t_ns, data, ODOMETRY_MSGTYPE)
-        check_frame(label, topic, t_ns, msg.header.frame_id, topics.frame)
-        pose, twist = msg.pose.pose, msg.twist.twist
-        values = {
-            "pose.pose.position.x": pose.position.x,
-            "pose.pose.position.y": pose.position.y,
-            "twist.twist.linear.x": twist.linear.x,
-            "twist.twist.angular.z": twist.angular.z,
-        }
-        check_finite(label, topic, t_ns, values)
-        yaw = _yaw(label, topic, t_ns, "pose.pose.orientation", pose.orientation)
-        stamps[i] = join_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
-        rows[i] = (pose.position.x, pose.position.y, yaw, twist.linear.x, twist.angular.z)
-    # Every value was checked finite above. Speed is not held to > 0 (bag_checks'
-    # check_track, the writer's contract): a recorder logs 0 while the car stands.
-    check_increasing(label, topic, stamps, bag_ns)
-    return OdometryTrack(stamps, *rows.T, frame_id=topics.frame)
-
-
-def _lane(label: str, topics: BagTopics, t_ns: int, data: bytes) -> LaneModel:
-    """One decoded, checked lane model (a ``nav_msgs/Path``) at bag time t_ns."""
-    topic = topics.lane_model
-    msg = _decode(label, topic, t_ns, data, LANE_MODEL_MSGTYPE)
-    check_frame(label, topic, t_ns, msg.header.frame_id, topics.frame)
-    points = np.empty((len(msg.poses), 2), dtype=np.float64)
-    headings = np.empty(len(msg.poses), dtype=np.float64)
-    for j, stamped in enumerate(msg.poses):
-        # Poses of a Path may leave their own frame empty; if set, it must agree.
-        if stamped.header.frame_id not in ("", topics.frame):
-            raise contract_error(
-                label,
-                topic,
-                t_ns,
-                f"poses[{j}] frame_id {stamped.header.frame_id!r}, expected {topics.frame!r}",
-            )
-        position = stamped.pose.position
-        name = f"poses[{j}].pose"
-        check_finite(
-            label, topic, t_ns, {f"{name}.position.x": position.x, f"{name}.position.y": position.y}
-        )
-        points[j] = (position.x, position.y)
-        headings[j] = _yaw(label, topic, t_ns, f"{name}.orientation", stamped.pose.orientation)
-    stamp = join_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
-    lane = LaneModel(stamp, points, headings, frame_id=topics.frame)
-    check_lane(label, topic, lane, t_ns)
-    return lane
-
-
-def _lanes(label: str, topics: BagTopics, messages: list[tuple[int, bytes]]) -> list[LaneModel]:
-    lanes = [_lane(label, topics, t_ns, data) for t_ns, data in messages]
-    bag_ns = np.array([record[0] for record in messages], dtype=np.int64)
-    stamps = np.array([lane.stamp_ns for lane in lanes], dtype=np.int64)
-    check_increasing(label, topics.lane_model, stamps, bag_ns)
-    return lanes

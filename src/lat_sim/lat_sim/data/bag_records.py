@@ -3,7 +3,9 @@
 :func:`read_topic_records` finds the storage of a bag (a rosbag2 directory, or one
 ``.mcap`` or ``.db3`` file), reads it with ``rosbags`` and keeps, per wanted topic, the
 ``(bag time ns, CDR bytes)`` of each message, plus the message type of every topic in the
-bag. An MCAP file that rosbags cannot open (a recorder that died leaves no footer, often
+bag; or hands each message, as it is read, to a sink of that topic (the reader decodes
+there, so that the raw bytes of a long bag are never all held at once).
+An MCAP file that rosbags cannot open (a recorder that died leaves no footer, often
 no ``metadata.yaml``) is read by :func:`~lat_sim.data.mcap_salvage.salvage_mcap` up to its
 last complete message, and the records carry a warning that says where it stops.
 Decoding and checking the messages is :mod:`lat_sim.data.bag_reader`'s part.
@@ -12,7 +14,7 @@ Decoding and checking the messages is :mod:`lat_sim.data.bag_reader`'s part.
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import suppress
 from pathlib import Path
 
@@ -22,7 +24,10 @@ from lat_sim.data.bag_checks import at
 from lat_sim.data.mcap_salvage import salvage_mcap
 from lat_sim.errors import BagError
 
-__all__ = ["TopicRecords", "read_topic_records"]
+__all__ = ["MessageSink", "TopicRecords", "read_into", "read_topic_records"]
+
+#: Takes one message of a topic as it is read: (bag time ns, CDR bytes).
+MessageSink = Callable[[int, bytes], None]
 
 
 class TopicRecords:
@@ -31,15 +36,21 @@ class TopicRecords:
     Attributes:
         wanted: the topics whose messages are kept.
         msgtypes: every topic seen -> the message types it was recorded with.
-        messages: wanted topic -> ``(bag time ns, CDR bytes)`` of each message.
+        messages: wanted topic -> ``(bag time ns, CDR bytes)`` of each message (none kept
+            for a topic with a sink).
+        counts: wanted topic -> messages read.
         warnings: what reading had to give up on, one line each.
         truncated: whether some storage file ended before its end.
     """
 
-    def __init__(self, wanted: Sequence[str]) -> None:
+    def __init__(
+        self, wanted: Sequence[str], sinks: Mapping[str, MessageSink] | None = None
+    ) -> None:
         self.wanted = set(wanted)
+        self.sinks = dict(sinks or {})
         self.msgtypes: dict[str, set[str]] = {}
         self.messages: dict[str, list[tuple[int, bytes]]] = {topic: [] for topic in wanted}
+        self.counts: dict[str, int] = dict.fromkeys(wanted, 0)
         self.warnings: list[str] = []
         self.truncated = False
 
@@ -48,12 +59,18 @@ class TopicRecords:
         self.msgtypes.setdefault(topic, set()).add(msgtype)
 
     def add(self, topic: str, bag_ns: int, data: bytes) -> None:
-        """Keep a message if its topic is wanted."""
-        if topic in self.wanted:
-            self.messages[topic].append((bag_ns, data))
+        """Keep a message if its topic is wanted, or give it to the topic's sink."""
+        if topic not in self.wanted:
+            return
+        self.counts[topic] += 1
+        sink = self.sinks.get(topic)
+        if sink is None:
+            self.messages[topic].append((bag_ns, bytes(data)))
+        else:
+            sink(bag_ns, data)
 
     def sort(self) -> None:
-        """Order each topic's messages by bag time (split files may overlap)."""
+        """Order each topic's kept messages by bag time (split files may overlap)."""
         for records in self.messages.values():
             records.sort(key=lambda record: record[0])
 
@@ -65,8 +82,18 @@ def read_topic_records(path: Path, wanted: Sequence[str]) -> TopicRecords:
         BagError: nothing at ``path``, not a bag, unreadable storage, or a cut MCAP file
             without a single complete message.
     """
+    return read_into(path, TopicRecords(wanted))
+
+
+def read_into(path: Path, records: TopicRecords) -> TopicRecords:
+    """Read the bag at ``path`` into ``records`` (see :func:`read_topic_records`).
+
+    A topic with a sink in ``records`` is not kept: its messages go to the sink as they
+    are read, in the storage's order (bag-time order within a file; the sink sorts if it
+    must). ``records.msgtypes`` holds the types of every topic of a file before its first
+    message reaches a sink. A BagError of a sink ends the read and goes to the caller.
+    """
     label = f"bag {path}"
-    records = TopicRecords(wanted)
     if not path.exists():
         raise BagError(f"{label} does not exist")
     if path.is_dir():
@@ -131,8 +158,10 @@ def _read_with_rosbags(target: Path, records: TopicRecords, label: str) -> Excep
         wanted = [conn for conn in connections if conn.topic in records.wanted]
         if wanted:  # an empty filter would mean "all connections"
             for conn, bag_ns, data in reader.messages(wanted):
-                records.add(conn.topic, bag_ns, bytes(data))
+                records.add(conn.topic, bag_ns, data)
                 last_ns = bag_ns
+    except BagError:  # a sink's: a message it cannot take, not a storage that stopped
+        raise
     except Exception as err:
         records.truncated = True
         where = "before the first message" if last_ns is None else f"after {at(last_ns)}"

@@ -16,10 +16,11 @@ writer and the drive builders can all use it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,8 +39,10 @@ __all__ = [
     "BagTopics",
     "LaneModel",
     "OdometryTrack",
+    "PackedLaneModels",
     "RawDrive",
     "jazzy_typestore",
+    "lane_stamps_ns",
 ]
 
 ODOMETRY_MSGTYPE = "nav_msgs/msg/Odometry"
@@ -140,19 +143,78 @@ class LaneModel:
         )
 
 
+class PackedLaneModels(Sequence[LaneModel]):
+    """Lane models in three arrays instead of one object each.
+
+    A drive of an hour holds tens of thousands of lane estimates; as LaneModel objects
+    (two arrays and a dataclass each) they cost several times their points. Indexing
+    gives a LaneModel (a copy of that estimate's points); ``stamps_ns`` all stamps at once.
+
+    Args:
+        stamps_ns: header stamp of each estimate, ns (L,).
+        offsets: estimate i's points are rows ``offsets[i]:offsets[i + 1]`` (L + 1,).
+        points: ``[x, y, heading]`` of every point, m and rad (offsets[-1], 3).
+        frame_id: frame of the points.
+    """
+
+    def __init__(
+        self,
+        stamps_ns: NDArray[np.int64],
+        offsets: NDArray[np.int64],
+        points: NDArray[np.float64],
+        frame_id: str = "odom",
+    ) -> None:
+        self.stamps_ns = _stamp_vector("stamps_ns", stamps_ns)
+        self._offsets = np.asarray(offsets, dtype=np.int64)
+        self._points = np.asarray(points, dtype=np.float64)
+        if self._offsets.shape != (self.stamps_ns.size + 1,) or self._points.shape != (
+            int(self._offsets[-1]),
+            3,
+        ):
+            raise BagError(
+                f"packed lane models: {self.stamps_ns.size} stamps need {self.stamps_ns.size + 1} "
+                f"offsets and (offsets[-1], 3) points, got {self._offsets.shape} and "
+                f"{self._points.shape}"
+            )
+        self.frame_id = frame_id
+
+    def __len__(self) -> int:
+        return int(self.stamps_ns.size)
+
+    @overload
+    def __getitem__(self, index: int) -> LaneModel: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[LaneModel]: ...
+
+    def __getitem__(self, index: int | slice) -> LaneModel | list[LaneModel]:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        i = range(len(self))[index]  # IndexError and negative indices as a list has them
+        rows = self._points[self._offsets[i] : self._offsets[i + 1]]
+        return LaneModel(int(self.stamps_ns[i]), rows[:, :2], rows[:, 2], frame_id=self.frame_id)
+
+
+def lane_stamps_ns(lanes: Sequence[LaneModel]) -> NDArray[np.int64]:
+    """The header stamps of lane models, ns (without building each one when packed)."""
+    if isinstance(lanes, PackedLaneModels):
+        return lanes.stamps_ns
+    return np.array([lane.stamp_ns for lane in lanes], dtype=np.int64)
+
+
 @dataclass(frozen=True, eq=False)
 class RawDrive:
     """Content of a raw bag: odometry, lane estimates in time order and reading warnings.
 
     Attributes:
         odometry: the vehicle's odometry track.
-        lanes: lane models, strictly increasing ``stamp_ns``.
+        lanes: lane models, strictly increasing ``stamp_ns`` (a list, or packed as the
+            reader gives them).
         warnings: what the reader had to give up on (e.g. a truncated file), one line each.
         source: path of the bag read, None for a drive built in memory.
     """
 
     odometry: OdometryTrack
-    lanes: list[LaneModel] = field(default_factory=list)
+    lanes: Sequence[LaneModel] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     source: Path | None = None
 

@@ -48,7 +48,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -59,7 +59,13 @@ from lat_planner.stamps_and_frames import NS_PER_S, stamp_text
 from numpy.typing import NDArray
 
 from lat_sim.closed_loop.section import PreparedSection, SectionGeometry
-from lat_sim.data.bag_types import DEFAULT_TOPICS, LaneModel, OdometryTrack, RawDrive
+from lat_sim.data.bag_types import (
+    DEFAULT_TOPICS,
+    LaneModel,
+    OdometryTrack,
+    RawDrive,
+    lane_stamps_ns,
+)
 from lat_sim.data.true_reference import CurvatureFilterModel, driven_path, smooth_path_states
 from lat_sim.errors import SimError
 
@@ -105,7 +111,8 @@ class PreparedDrive(NamedTuple):
     """What :func:`prepare_drive` made of one drive.
 
     Attributes:
-        sections: the prepared sections, in time order.
+        sections: the prepared sections, in time order (empty where they were handed to
+            ``on_section`` instead).
         warnings: the bag reader's warnings.
         invalid_rows: grid rows cut, per reason (a row may have several reasons:
             ``standstill``, ``odometry_gap``, ``no_fresh_lane_model``; of the
@@ -114,12 +121,16 @@ class PreparedDrive(NamedTuple):
             the foot lies farther before its first point).
         continued_rows: rows (of the sections) whose horizon reads a continued
             lane: ``beyond_last_point`` and ``before_first_point``.
+        section_names: the names of the sections made, in time order.
+        duration_s: their total duration, s.
     """
 
     sections: list[PreparedSection]
     warnings: list[str]
     invalid_rows: dict[str, int]
     continued_rows: dict[str, int]
+    section_names: list[str]
+    duration_s: float
 
 
 class _VehicleFrames:
@@ -250,8 +261,12 @@ def prepare_drive(
     options: PrepareOptions = PrepareOptions(),
     *,
     lane_topic: str = DEFAULT_TOPICS.lane_model,
+    on_section: Callable[[PreparedSection], None] | None = None,
 ) -> PreparedDrive:
     """All prepared sections of one raw drive (see the module docstring).
+
+    With ``on_section``, each section goes to it as soon as it is made and is not kept
+    (``prepare`` writes it and holds only one section at a time of a long drive).
 
     ``name`` names the drive in section names, and in errors where the drive was not read
     from a bag (``drive.source``, else the bag is named); ``lane_topic`` is the topic the
@@ -285,7 +300,7 @@ def prepare_drive(
         odometry, t_odom, t, speed, yaw_rate, moving, options
     )
 
-    lane_stamps = np.array([lane.stamp_ns for lane in drive.lanes], dtype=np.int64)
+    lane_stamps = lane_stamps_ns(drive.lanes)
     row_ns = t0_ns + np.round(t * NS_PER_S).astype(np.int64)
     lane_index = np.searchsorted(lane_stamps, row_ns, side="right") - 1
     age = np.where(
@@ -344,6 +359,8 @@ def prepare_drive(
     max_rows = math.floor(options.max_section_s / ts + 1e-9) + 1
     min_rows = math.ceil(options.min_section_s / ts - 1e-9) + 1
     sections: list[PreparedSection] = []
+    names: list[str] = []
+    total_s = 0.0
     in_section = np.zeros(rows, dtype=bool)
     for start, stop in _runs(usable):
         length = stop - start
@@ -364,22 +381,26 @@ def prepare_drive(
                 heading[a:b],
                 speed[a + n : b + n],
             )
-            sections.append(
-                PreparedSection(
-                    name=f"{name}_{len(sections):03d}",
-                    t=(t0_ns / NS_PER_S) + t[a:b],
-                    v_plan=np.lib.stride_tricks.sliding_window_view(speed, n)[a:b].copy(),
-                    ref_plan=ref_plan[a:b].copy(),
-                    delta_d=delta_d[a:b].copy(),
-                    v_sim=speed[a:b].copy(),
-                    ref_true=ref_true[a:b].copy(),
-                    x0=x0,
-                    ts=ts,
-                    u_min=options.u_min,
-                    u_max=options.u_max,
-                    geometry=geometry,
-                )
+            section = PreparedSection(
+                name=f"{name}_{len(names):03d}",
+                t=(t0_ns / NS_PER_S) + t[a:b],
+                v_plan=np.lib.stride_tricks.sliding_window_view(speed, n)[a:b].copy(),
+                ref_plan=ref_plan[a:b].copy(),
+                delta_d=delta_d[a:b].copy(),
+                v_sim=speed[a:b].copy(),
+                ref_true=ref_true[a:b].copy(),
+                x0=x0,
+                ts=ts,
+                u_min=options.u_min,
+                u_max=options.u_max,
+                geometry=geometry,
             )
+            names.append(section.name)
+            total_s += (section.steps - 1) * ts
+            if on_section is None:
+                sections.append(section)
+            else:
+                on_section(section)
     invalid = {
         "standstill": int(np.sum(~moving)),
         "odometry_gap": int(np.sum(in_gap)),
@@ -388,7 +409,7 @@ def prepare_drive(
         "lane_starts_ahead": starts_ahead,
     }
     warnings = list(drive.warnings)
-    if not sections:
+    if not names:
         raise _drive_error(
             drive,
             f"{label}: no section of at least {options.min_section_s} s "
@@ -398,7 +419,7 @@ def prepare_drive(
         "beyond_last_point": int(np.sum(beyond_last & in_section)),
         "before_first_point": int(np.sum(before_first & in_section)),
     }
-    return PreparedDrive(sections, warnings, invalid, continued)
+    return PreparedDrive(sections, warnings, invalid, continued, names, total_s)
 
 
 def section_name(bag: Path) -> str:

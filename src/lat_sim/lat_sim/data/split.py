@@ -13,7 +13,8 @@ because its absolute value depends only on where the road points.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import Generic, NamedTuple, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,27 +37,71 @@ class StateStatistic(NamedTuple):
     p_value: float
 
 
-class Split(NamedTuple):
-    train: list[PreparedSection]
-    test: list[PreparedSection]
+class SplitMember(Protocol):
+    """What the split reads of a section (a PreparedSection, or its SectionDigest)."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def ts(self) -> float: ...
+    @property
+    def v_sim(self) -> NDArray[np.float64]: ...
+    @property
+    def ref_true(self) -> NDArray[np.float64]: ...
+    @property
+    def delta_d(self) -> NDArray[np.float64]: ...
+
+
+Member = TypeVar("Member", bound=SplitMember)
+
+
+@dataclass(frozen=True)
+class SectionDigest:
+    """The part of a section the split reads: ``prepare`` keeps this of each section it
+    has written already, not the section (a long drive's sections would not fit)."""
+
+    name: str
+    steps: int
+    ts: float
+    v_sim: NDArray[np.float64]
+    ref_true: NDArray[np.float64]
+    delta_d: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, section: PreparedSection) -> SectionDigest:
+        return cls(
+            section.name,
+            section.steps,
+            section.ts,
+            section.v_sim.copy(),
+            section.ref_true.copy(),
+            section.delta_d.copy(),
+        )
+
+
+class Split(NamedTuple, Generic[Member]):
+    train: list[Member]
+    test: list[Member]
     statistics: list[StateStatistic]
     train_duration_s: float
     test_duration_s: float
 
 
-def section_states(section: PreparedSection) -> NDArray[np.float64]:
+def section_states(section: SplitMember) -> NDArray[np.float64]:
     """(M, 4) rows of the compared states (see STATE_COLUMNS)."""
     return np.column_stack(
         [section.v_sim, section.ref_true[:, 1], section.ref_true[:, 2], section.delta_d]
     )
 
 
-def duration_s(section: PreparedSection) -> float:
+def duration_s(section: SplitMember) -> float:
     return (section.steps - 1) * section.ts
 
 
 def compare_states(
-    train: Sequence[PreparedSection], test: Sequence[PreparedSection]
+    train: Sequence[SplitMember], test: Sequence[SplitMember]
 ) -> list[StateStatistic]:
     """KS statistic and p-value per state between two sets of sections."""
     return _compare(
@@ -75,12 +120,12 @@ def _compare(a: NDArray[np.float64], b: NDArray[np.float64], method: str) -> lis
 
 
 def split_sections(
-    sections: Sequence[PreparedSection],
+    sections: Sequence[Member],
     test_fraction: float = PAPER_TEST_FRACTION,
     seed: int = 0,
     trials: int = 400,
     tolerance: float = 0.25,
-) -> Split:
+) -> Split[Member]:
     """Best of ``trials`` seeded assignments (see the module docstring).
 
     ``tolerance`` is the allowed relative deviation of the test share from
