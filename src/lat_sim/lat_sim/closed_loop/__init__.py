@@ -5,6 +5,8 @@
 - ``reference_switch``: ``x^(k) = x^sim + [Delta_d, 0, 0, 0]`` and Delta_d (eq. 8-9);
 - ``simulation``: the closed loop, written once, with the planner as a function;
 - ``cost``: J of one section;
+- ``driving_dynamics``: lateral acceleration and jerk, lateral offset of a closed
+  loop against the desired (true-centre) drive (issue 14);
 - ``evaluation``: what evaluators return (the ``evaluate``/``replay`` JSON);
 - ``evaluators``: ``reference`` (OSQP at every step) and ``fast``;
 - ``fast_evaluator``: the compiled population evaluator (Riccati + exact
