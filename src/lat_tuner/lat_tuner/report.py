@@ -1,4 +1,11 @@
-"""What a tuning leaves behind: tuned.yaml, report.json, report.md and plots."""
+"""What a tuning leaves behind: tuned.yaml, report.json, report.md and plots.
+
+Beside J, the report gives the driving dynamics of the simulated closed-loop
+drives against the desired (true-centre) drive, of the DCFP planner and the tuned
+planner on train and test (:mod:`lat_sim.closed_loop.driving_dynamics`, from the
+reference closed loop :func:`~lat_sim.closed_loop.simulation.simulate_section`),
+and plots them over time for the longest test section (train if there is none).
+"""
 
 from __future__ import annotations
 
@@ -12,6 +19,13 @@ import numpy as np
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
 from lat_planner.vehicle_model import STATE_NAMES
 from lat_planner.weights import CostFunctionParameters
+from lat_sim.closed_loop.driving_dynamics import (
+    OFFSET_LIMIT_M,
+    PERCENTILE,
+    SectionDynamics,
+    driving_dynamics,
+    section_dynamics,
+)
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
@@ -21,6 +35,26 @@ from lat_tuner.search.problem import scaled_like
 from lat_tuner.tune import TuneResult
 
 PLANNER_NODE = "/**/lat_planner"  # any namespace: also the tuner's worker pairs
+PLANNERS = ("dcfp_planner", "tuned_planner")
+DYNAMICS_PLOT = "driving_dynamics.png"
+# report.json's own statement of the definitions (README, "Driving dynamics").
+DYNAMICS_DEFINITIONS = {
+    "rows": "k = 0..M-2 of every section (the M-1 closed-loop steps, Ts each), pooled",
+    "speed_mps": "v_k = v_sim[k]",
+    "longitudinal_acceleration_mps2": "a_k = (v_sim[k+1] - v_sim[k]) / Ts",
+    "lateral_acceleration_mps2": "v_k^2 kappa_k; desired: v_k^2 ref_true[k, 1]",
+    "lateral_jerk_mps3": (
+        "2 v_k a_k kappa_k + v_k^2 kappa_dot_k; desired: with ref_true[k, 1], ref_true[k, 2]"
+    ),
+    "simulated_state": "x_k = [d, theta, kappa, kappa_dot] of the reference closed loop (OSQP)",
+    "error": "simulated minus desired",
+    "rms": "sqrt(mean(x^2))",
+    "p95_abs": f"numpy percentile(|x|, {PERCENTILE:g}), linear interpolation",
+    "peak_abs_lateral_offset_m": "max |d_k|",
+    "time_outside_offset_s": "Ts * #{k : |d_k| > offset_limit_m}",
+    "offset_limit_m": OFFSET_LIMIT_M,
+    "sign": "left positive (kappa > 0 curves left, d > 0 left of the true centre)",
+}
 
 
 def write_params_file(
@@ -115,10 +149,113 @@ def closed_loops(
     return [simulate_section(s, cfp) for s in sections]
 
 
+def section_drives(
+    sections: Sequence[PreparedSection], runs: dict[str, list[ClosedLoopResult]]
+) -> dict[str, list[SectionDynamics]]:
+    """Each planner's per-row driving dynamics, one per section (``runs``: planner ->
+    its closed loops of ``sections``, in order)."""
+    return {
+        planner: [section_dynamics(s, r) for s, r in zip(sections, results, strict=True)]
+        for planner, results in runs.items()
+    }
+
+
+def dynamics_summary(drives: dict[str, list[SectionDynamics]]) -> dict[str, object]:
+    """report.json's driving dynamics of one split: each planner's figures over all its
+    sections pooled, and per section (``drives`` from :func:`section_drives`)."""
+    first = drives[PLANNERS[0]]
+    return {
+        **{planner: driving_dynamics(drives[planner]).as_json() for planner in PLANNERS},
+        "sections": [
+            {
+                "name": drive.name,
+                "rows": drive.rows,
+                **{
+                    planner: driving_dynamics([drives[planner][i]]).as_json()
+                    for planner in PLANNERS
+                },
+            }
+            for i, drive in enumerate(first)
+        ],
+    }
+
+
 def _table(rows: list[list[str]]) -> str:
     out = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
     out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
     return "\n".join(out)
+
+
+_SIGNALS = (
+    ("lateral_acceleration_mps2", "a_lat", "m/s^2"),
+    ("lateral_jerk_mps3", "j_lat", "m/s^3"),
+)
+
+
+def dynamics_markdown(dynamics: dict[str, object]) -> list[str]:
+    """report.md's driving-dynamics section: per split, desired vs both planners."""
+    limit = dynamics["definitions"]["offset_limit_m"]
+    text = [
+        "## Driving dynamics",
+        "",
+        "Simulated closed-loop drive against the desired drive (the true lane centre at "
+        "the same speeds), over the rows k = 0..M-2 of every section pooled: "
+        "a_lat = v^2 kappa, j_lat = 2 v a kappa + v^2 kappa_dot with "
+        "a = (v_sim[k+1] - v_sim[k]) / Ts; error = simulated minus desired; p95 = 95th "
+        'percentile of the absolute value (README, "Driving dynamics").',
+        "",
+    ]
+    for split in ("train", "test"):
+        figures = dynamics[split]
+        if figures is None:
+            text += [f"- {split}: no test set (--test-fraction 0)", ""]
+            continue
+        a, b = figures["dcfp_planner"], figures["tuned_planner"]
+        rows = [
+            [f"{split} ({a['rows']} rows, {a['duration_s']:.1f} s)", "desired", *_PLANNER_NAMES]
+        ]
+        for key, symbol, unit in _SIGNALS:
+            for stat, label in (("rms", "RMS"), ("p95_abs", "p95 abs")):
+                rows.append(
+                    [
+                        f"{symbol} {label}, {unit}",
+                        f"{a[key]['desired_' + stat]:.4g}",
+                        f"{a[key][stat]:.4g}",
+                        f"{b[key][stat]:.4g}",
+                    ]
+                )
+            for stat, label in (("error_rms", "error RMS"), ("error_p95_abs", "error p95 abs")):
+                rows.append(
+                    [f"{symbol} {label}, {unit}", "", f"{a[key][stat]:.4g}", f"{b[key][stat]:.4g}"]
+                )
+        rows.append(
+            [
+                "peak abs lateral offset, m",
+                "0",
+                f"{a['peak_abs_lateral_offset_m']:.4g}",
+                f"{b['peak_abs_lateral_offset_m']:.4g}",
+            ]
+        )
+        rows.append(
+            [
+                f"time outside +-{limit:g} m, s",
+                "0",
+                f"{a['time_outside_offset_s']:.4g}",
+                f"{b['time_outside_offset_s']:.4g}",
+            ]
+        )
+        text += [_table(rows), ""]
+    plot = dynamics.get("plot")
+    if plot:
+        note = "" if plot["split"] == "test" else " (no test set: the longest train section)"
+        text += [
+            f"Over time: `{plot['file']}`, section {plot['section']} of {plot['split']}{note}.",
+            "",
+        ]
+    return text
+
+
+_PLANNER_NAMES = ("DCFP planner", "tuned planner")
 
 
 def write_markdown(path: Path, report: dict[str, object]) -> None:
@@ -171,6 +308,9 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
                 ]
             )
         text += ["## Deviation from the desired states on the test data", "", _table(rows), ""]
+    dynamics = report.get("driving_dynamics")
+    if dynamics:
+        text += dynamics_markdown(dynamics)
     validation = report.get("ros_validation")
     if validation:
         text += [
@@ -239,6 +379,47 @@ def plot_test_section(
     plt.close(fig)
 
 
+def plot_driving_dynamics(
+    path: Path,
+    section: PreparedSection,
+    dcfp_drive: SectionDynamics,
+    tuned_drive: SectionDynamics,
+    split: str,
+) -> None:
+    """Lateral acceleration and jerk over time of one section: desired, DCFP planner, tuned."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = dcfp_drive.t_s - section.t[0]
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for axis, (simulated, desired, label) in zip(
+        axes,
+        (
+            ("lateral_accel_mps2", "desired_lateral_accel_mps2", "a_lat = v^2 kappa / (m/s^2)"),
+            (
+                "lateral_jerk_mps3",
+                "desired_lateral_jerk_mps3",
+                "j_lat = d/dt(v^2 kappa) / (m/s^3)",
+            ),
+        ),
+        strict=True,
+    ):
+        axis.plot(t, getattr(dcfp_drive, desired), color="#1f78b4", label="desired")
+        axis.plot(t, getattr(dcfp_drive, simulated), color="#e31a1c", label="DCFP planner")
+        axis.plot(t, getattr(tuned_drive, simulated), color="#33a02c", label="tuned planner")
+        axis.set_ylabel(label)
+        axis.grid(True, alpha=0.3)
+    note = "" if split == "test" else ", no test set"
+    axes[0].set_title(f"Driving dynamics, longest {split} section {section.name}{note}")
+    axes[0].legend(loc="upper right", fontsize="small")
+    axes[1].set_xlabel(f"t / s (section {section.name})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def add_ros_validation(out: Path, report: dict[str, object], validation: dict[str, object]) -> None:
     """Add a planner node's validation to report.json and report.md."""
     report["ros_validation"] = validation
@@ -249,26 +430,59 @@ def add_ros_validation(out: Path, report: dict[str, object], validation: dict[st
 def write_outputs(
     out: Path, result: TuneResult, data: TuningData, plots: bool = True
 ) -> dict[str, object]:
-    """tuned.yaml, report.json, report.md and (optionally) the test-set plots."""
+    """tuned.yaml, report.json, report.md and (optionally) the plots: the test section's
+    states and the driving dynamics of the longest test section (train without a test set)."""
     out.mkdir(parents=True, exist_ok=True)
     report = summarize(result, data)
     tuned = scaled_like(result.tuned_cfp, result.dcfp)
     write_params_file(out / "tuned.yaml", tuned, data.train)
-    if not data.test:  # no test set: nothing to judge on unseen data
-        (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-        write_markdown(out / "report.md", report)
-        return report
-    dcfp_runs = closed_loops(data.test, result.dcfp.as_planner_parameters(decay=1.0))
-    tuned_runs = closed_loops(data.test, tuned)
-    report["deviations"] = {
-        "dcfp_planner": state_deviations(dcfp_runs),
-        "tuned_planner": state_deviations(tuned_runs),
+    cfps = {"dcfp_planner": result.dcfp.as_planner_parameters(decay=1.0), "tuned_planner": tuned}
+    splits = {"train": data.train, "test": data.test}
+    runs = {
+        split: {planner: closed_loops(sections, cfp) for planner, cfp in cfps.items()}
+        for split, sections in splits.items()
+        if sections
     }
+    drives = {
+        split: section_drives(splits[split], by_planner) for split, by_planner in runs.items()
+    }
+    dynamics: dict[str, object] = {"definitions": DYNAMICS_DEFINITIONS}
+    dynamics.update(
+        {split: dynamics_summary(drives[split]) if split in drives else None for split in splits}
+    )
+    report["driving_dynamics"] = dynamics
+    if data.test:
+        report["deviations"] = {
+            planner: state_deviations(runs["test"][planner]) for planner in PLANNERS
+        }
     if plots:
-        longest = int(np.argmax([s.steps for s in data.test]))
-        name = f"test_{data.test[longest].name}.png"
-        plot_test_section(out / name, data.test[longest], dcfp_runs[longest], tuned_runs[longest])
-        report["plots"] = [name]
+        report["plots"] = []
+        if data.test:
+            longest = int(np.argmax([s.steps for s in data.test]))
+            name = f"test_{data.test[longest].name}.png"
+            plot_test_section(
+                out / name,
+                data.test[longest],
+                runs["test"]["dcfp_planner"][longest],
+                runs["test"]["tuned_planner"][longest],
+            )
+            report["plots"].append(name)
+        split = "test" if data.test else "train"
+        sections = splits[split]
+        longest = int(np.argmax([s.steps for s in sections]))
+        plot_driving_dynamics(
+            out / DYNAMICS_PLOT,
+            sections[longest],
+            drives[split]["dcfp_planner"][longest],
+            drives[split]["tuned_planner"][longest],
+            split,
+        )
+        report["plots"].append(DYNAMICS_PLOT)
+        dynamics["plot"] = {
+            "file": DYNAMICS_PLOT,
+            "split": split,
+            "section": sections[longest].name,
+        }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
     return report

@@ -8,13 +8,15 @@ import pytest
 import yaml
 from lat_planner.planner_parameters import PlannerParameters
 from lat_planner.weights import CostFunctionParameters
+from lat_sim.closed_loop.driving_dynamics import driving_dynamics, section_dynamics
 from lat_sim.closed_loop.evaluators import evaluate
-from lat_sim.closed_loop.simulation import ClosedLoopResult
+from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
 from lat_tuner.backends.base import InProcessBackend
 from lat_tuner.data import TuningData, fingerprint
 from lat_tuner.paper_sets import paper_dcfp
 from lat_tuner.report import (
     PLANNER_NODE,
+    add_ros_validation,
     state_deviations,
     summarize,
     write_markdown,
@@ -96,3 +98,112 @@ def test_the_outputs_are_written_and_the_markdown_tells_the_run(
     assert "3 generations, 40 candidate evaluations" in text and "seed 4" in text
     write_markdown(tmp_path / "again.md", report)
     assert (tmp_path / "again.md").read_text() == text
+
+
+DYNAMICS_FIELDS = {
+    "rows",
+    "duration_s",
+    "lateral_acceleration_mps2",
+    "lateral_jerk_mps3",
+    "peak_abs_lateral_offset_m",
+    "time_outside_offset_s",
+    "offset_limit_m",
+}
+SIGNAL_FIELDS = {"rms", "p95_abs", "error_rms", "error_p95_abs", "desired_rms", "desired_p95_abs"}
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory: pytest.TempPathFactory, tuned: tuple) -> tuple[Path, dict]:
+    result, data = tuned
+    out = tmp_path_factory.mktemp("report")
+    return out, write_outputs(out, result, data, plots=True)
+
+
+def test_the_report_carries_the_driving_dynamics_of_both_planners_on_train_and_test(
+    written: tuple, tuned: tuple
+) -> None:
+    out, report = written
+    result, data = tuned
+    dynamics = json.loads((out / "report.json").read_text())["driving_dynamics"]
+    assert dynamics["definitions"]["offset_limit_m"] == 0.3
+    cfps = {
+        "dcfp_planner": result.dcfp.as_planner_parameters(decay=1.0),
+        "tuned_planner": scaled_like(result.tuned_cfp, result.dcfp),
+    }
+    for split, sections in (("train", data.train), ("test", data.test)):
+        figures = dynamics[split]
+        assert [s["name"] for s in figures["sections"]] == [s.name for s in sections]
+        for planner, cfp in cfps.items():
+            got = figures[planner]
+            assert set(got) == DYNAMICS_FIELDS
+            assert set(got["lateral_acceleration_mps2"]) == SIGNAL_FIELDS
+            assert set(got["lateral_jerk_mps3"]) == SIGNAL_FIELDS
+            # The same closed loop, the same figures (computed here independently).
+            drives = [section_dynamics(s, simulate_section(s, cfp)) for s in sections]
+            assert got == json.loads(json.dumps(driving_dynamics(drives).as_json()))
+            assert got["rows"] == sum(s.steps - 1 for s in sections)
+            assert got["duration_s"] == pytest.approx(report["data"][f"{split}_duration_s"])
+            first = figures["sections"][0][planner]
+            assert first == json.loads(json.dumps(driving_dynamics(drives[:1]).as_json()))
+    # The planners drive differently; the desired drive is the same for both.
+    a, b = dynamics["test"]["dcfp_planner"], dynamics["test"]["tuned_planner"]
+    assert a["lateral_jerk_mps3"]["rms"] != b["lateral_jerk_mps3"]["rms"]
+    assert a["lateral_jerk_mps3"]["desired_rms"] == b["lateral_jerk_mps3"]["desired_rms"]
+
+
+def test_the_markdown_gives_the_driving_dynamics_and_the_plot(written: tuple, tuned: tuple) -> None:
+    out, report = written
+    text = (out / "report.md").read_text()
+    section = text[text.index("## Driving dynamics") : text.index("## Run")]
+    for label in ("a_lat RMS", "a_lat error p95 abs", "j_lat p95 abs", "j_lat error RMS"):
+        assert section.count(f"| {label}, ") == 2  # train and test
+    assert section.count("| peak abs lateral offset, m |") == 2
+    assert section.count("| time outside +-0.3 m, s |") == 2
+    tuned_p95 = report["driving_dynamics"]["test"]["tuned_planner"]["lateral_jerk_mps3"]["p95_abs"]
+    assert f"| {tuned_p95:.4g} |" in section
+    longest = max(tuned[1].test, key=lambda s: s.steps).name
+    assert report["driving_dynamics"]["plot"] == {
+        "file": "driving_dynamics.png",
+        "split": "test",
+        "section": longest,
+    }
+    assert (out / "driving_dynamics.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "![driving_dynamics.png](driving_dynamics.png)" in text
+
+
+def test_without_a_test_set_the_longest_train_section_is_plotted_and_the_report_says_so(
+    tmp_path: Path, tuned: tuple
+) -> None:
+    result, data = tuned
+    report = write_outputs(tmp_path, result, data._replace(test=[]), plots=True)
+    dynamics = report["driving_dynamics"]
+    assert dynamics["test"] is None and set(dynamics["train"]["tuned_planner"]) == DYNAMICS_FIELDS
+    longest = max(data.train, key=lambda s: s.steps).name
+    assert dynamics["plot"] == {
+        "file": "driving_dynamics.png",
+        "split": "train",
+        "section": longest,
+    }
+    assert report["plots"] == ["driving_dynamics.png"] and "deviations" not in report
+    text = (tmp_path / "report.md").read_text()
+    assert "- test: no test set (--test-fraction 0)" in text
+    assert "(no test set: the longest train section)" in text
+    assert (tmp_path / "driving_dynamics.png").is_file()
+
+
+def test_a_ros_validation_keeps_the_driving_dynamics(tmp_path: Path, written: tuple) -> None:
+    _, report = written
+    validation = {
+        "node": "/lat_planner",
+        "sections": 2,
+        "steps": 10,
+        "ros_cost": 1.0,
+        "offline_cost": 1.0,
+        "relative_difference": 0.0,
+        "contract_rtol": 1e-3,
+    }
+    add_ros_validation(tmp_path, dict(report), validation)
+    again = json.loads((tmp_path / "report.json").read_text())
+    assert again["driving_dynamics"] == json.loads(json.dumps(report["driving_dynamics"]))
+    text = (tmp_path / "report.md").read_text()
+    assert "## Driving dynamics" in text and "## Validation through a planner node" in text
