@@ -98,6 +98,24 @@ def load_tuning_data(
     return TuningData(split.train, split.test, ", ".join(map(str, paths)), "made")
 
 
+def raw_bags(paths: Sequence[str | Path]) -> list[Path]:
+    """The raw bags that ``paths`` name: bags, or folders of bags (as ``--data`` takes
+    them); TunerError for anything else (a study that prepares the bags itself cannot
+    use prepared sections)."""
+    bags: list[Path] = []
+    for path in map(Path, paths):
+        if not path.exists():
+            raise TunerError(f"{path}: no such file or directory")
+        if _is_bag(path):
+            bags.append(path)
+            continue
+        inner = sorted(p for p in path.iterdir() if _is_bag(p)) if path.is_dir() else []
+        if not inner:
+            raise TunerError(f"{path}: is neither a raw bag nor a folder of raw bags")
+        bags.extend(inner)
+    return bags
+
+
 def fingerprint(sections: Sequence[PreparedSection]) -> str:
     """SHA-256 over the names and arrays of the sections, in order."""
     digest = hashlib.sha256()

@@ -186,6 +186,55 @@ class PreparedSection:
             )
         return replace(self, **cut, geometry=geometry)
 
+    def rows(self, start: int, stop: int) -> PreparedSection:
+        """Rows ``start:stop`` (at least 2) as a section of their own: it starts, as every
+        prepared section does, on the true centreline, ``x0 = [0, ref_true[start]]``."""
+        if not 0 <= start < stop - 1 < self.steps:
+            raise SectionFormatError(
+                f"section {self.name!r}: rows {start}:{stop} are not 2 or more of its {self.steps}"
+            )
+        cut = {n: getattr(self, n)[start:stop] for n in ("t", "v_plan", "ref_plan", "delta_d")}
+        cut.update({n: getattr(self, n)[start:stop] for n in ("v_sim", "ref_true")})
+        geometry = self.geometry
+        if geometry is not None:
+            used, lane_of_row = np.unique(geometry.lane_of_row[start:stop], return_inverse=True)
+            lanes = [geometry.lane(int(j)) for j in used]
+            geometry = replace(
+                geometry,
+                row_stamps=geometry.row_stamps[start:stop],
+                centre_pose=geometry.centre_pose[start:stop],
+                lane_points=np.concatenate(lanes),
+                lane_offsets=np.concatenate(([0], np.cumsum([len(x) for x in lanes]))),
+                lane_stamps=geometry.lane_stamps[used],
+                lane_of_row=lane_of_row.astype(np.int64),
+                v_plan_last=geometry.v_plan_last[start:stop],
+            )
+        x0 = np.array([0.0, *self.ref_true[start]])
+        return replace(self, **cut, x0=x0, geometry=geometry)
+
+    def with_horizon(self, horizon_steps: int) -> PreparedSection:
+        """The section planned over its first ``horizon_steps`` steps only: the same rows,
+        each horizon's first N speeds and N + 1 reference points (N <= its own)."""
+        n = int(horizon_steps)
+        if not 1 <= n <= self.horizon_steps:
+            raise SectionFormatError(
+                f"section {self.name!r}: horizon {n} is not in 1..{self.horizon_steps}"
+            )
+        if n == self.horizon_steps:
+            return self
+        geometry = self.geometry
+        if geometry is not None:  # the speed at the last reference point, v_plan[k, N]
+            geometry = replace(geometry, v_plan_last=self.v_plan[:, n].copy())
+        return replace(
+            self,
+            v_plan=self.v_plan[:, :n].copy(),
+            ref_plan=self.ref_plan[:, : n + 1].copy(),
+            geometry=geometry,
+        )
+
+    def renamed(self, name: str) -> PreparedSection:
+        return replace(self, name=name)
+
     def desired_states(self) -> NDArray[np.float64]:
         """x_des_k = [0, theta, kappa, kappa_dot] of the true centreline, (M, 4)."""
         desired = np.zeros((self.steps, 4))

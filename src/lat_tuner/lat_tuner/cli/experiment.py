@@ -11,14 +11,20 @@ Example::
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
+import sys
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
+from lat_planner.planner_parameters import PARAMETER_SPECS
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.data.prepare import PrepareOptions
 from lat_sim.errors import SimError
 
+from lat_tuner import horizon_study
 from lat_tuner.backends.base import check_backend_options
 from lat_tuner.cli.arguments import add_backend_arguments, add_search_arguments, search_settings
 from lat_tuner.data import load_tuning_data
@@ -54,6 +60,106 @@ def parse_sets(text: str) -> list[str]:
     return names
 
 
+def _number_list(text: str, kind: type, name: str) -> list:
+    try:
+        values = [kind(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of {name}: {text!r}") from None
+    if len(set(values)) != len(values):
+        raise argparse.ArgumentTypeError(f"a value is given twice in {text!r}")
+    return values
+
+
+def _int_list(text: str) -> list[int]:
+    """``10,20,30``: horizons, each in the planner's range."""
+    values = _number_list(text, int, "integers")
+    spec = PARAMETER_SPECS["horizon_steps"]
+    for n in values:
+        if not spec.low <= n <= spec.high:
+            raise argparse.ArgumentTypeError(f"horizon {n} is not in [{spec.low}, {spec.high}]")
+    return sorted(values)
+
+
+def _float_list(text: str) -> list[float]:
+    """``0.05,0.1,0.2``: sample times, each in the planner's range."""
+    values = _number_list(text, float, "numbers")
+    spec = PARAMETER_SPECS["sample_time"]
+    for ts in values:
+        if not (math.isfinite(ts) and spec.low <= ts <= spec.high):
+            raise argparse.ArgumentTypeError(
+                f"sample time {ts} is not in [{spec.low}, {spec.high}]"
+            )
+    return sorted(values)
+
+
+def _study(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
+    """``--horizons`` / ``--sample-times``: the study of :mod:`lat_tuner.horizon_study`."""
+    horizons = args.horizons or [30]
+    sample_times = args.sample_times or [0.1]
+    try:
+        settings = search_settings(args)
+        if args.generate is not None:
+            raise ValueError("the horizon study tunes the paper's sets: --generate is not for it")
+        if args.backend != "inprocess":
+            raise ValueError("the horizon study tunes in process: --backend is not for it")
+        names = parse_sets(args.sets or "A")
+        if len(names) != 1:
+            raise ValueError(f"the horizon study tunes one set per cell, got {len(names)}")
+    except (ValueError, TunerError) as err:
+        parser.error(str(err))
+    dcfp = paper_dcfp(names[0])
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    cells = []
+    try:
+        data = horizon_study.prepare_study_data(
+            args.data, sample_times, max(horizons), PrepareOptions(), args.seed, progress=say
+        )
+        for ts in sample_times:
+            for n in horizons:
+                cells.append(horizon_study.run_cell(data, n, ts, dcfp, settings))
+                c = cells[-1]
+                say(
+                    f"N={n} Ts={ts:g}: test J·Ts/T {c.test_cost_per_s_tuned_planner:.4g} "
+                    f"(DCFP planner {c.test_cost_per_s_dcfp_planner:.4g}), {c.tuning_s:.1f} s"
+                )
+    except (TunerError, SimError) as err:
+        fail(PROG, str(err))
+    except KeyboardInterrupt:
+        fail(
+            PROG,
+            f"interrupted after {len(cells)} of {len(horizons) * len(sample_times)} cells",
+            130,
+        )
+    table = horizon_study.table_markdown(cells)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        summary = {
+            "set": names[0],
+            "dcfp": asdict(dcfp),
+            "seed": settings.seed,
+            "settings": asdict(settings),
+            "data": [str(p) for p in args.data],
+            "horizons": horizons,
+            "sample_times_s": sample_times,
+            "train_windows": [w._asdict() for w in data.windows if w.name in set(data.train)],
+            "test_windows": [w._asdict() for w in data.windows if w.name in set(data.test)],
+            "cost_per_second": "J Ts / T: the stage cost summed times Ts, per second of data",
+            "cells": [c.as_json() for c in cells],
+        }
+        (args.out / "horizon_study.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (args.out / "horizon_study.md").write_text(
+            f"# Horizon and sample-time study (set {names[0]})\n\n{table}\n"
+        )
+        horizon_study.heat_map(cells, args.out / "horizon_study.png")
+    except OSError as err:
+        fail(PROG, f"cannot write to {args.out}: {err}")
+    print(table)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", required=True, nargs="+", type=Path, metavar="DIR_OR_BAG")
@@ -65,9 +171,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="instead: K sets from neutral weights x factors in [0.25, 4]",
     )
     parser.add_argument("--out", required=True, type=Path, metavar="DIR")
+    study = parser.add_argument_group(
+        "horizon and sample-time study (raw bags in --data, prepared once per Ts; one set)"
+    )
+    study.add_argument(
+        "--horizons", type=_int_list, metavar="N,N,...", help="horizons N, steps (default 30)"
+    )
+    study.add_argument(
+        "--sample-times",
+        type=_float_list,
+        metavar="TS,TS,...",
+        help="sample times Ts, s, each dividing the largest (default 0.1)",
+    )
     add_search_arguments(parser)
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
+    if args.horizons is not None or args.sample_times is not None:
+        return _study(parser, args)
     try:
         settings = search_settings(args)
         check_backend_options(args.backend, args.scheduler, args.workers)
