@@ -2,6 +2,9 @@
 #   planner --ros-args --params-file share/lat_planner/config/planner.yaml
 # CFP = the paper's DCFP set A (Table 1) used unchanged, beta = 1; no input
 # bounds; N = 30 steps of Ts = 0.1 s. Weights are doubles: write 5.0, not 5.
+# A speed schedule: speed_breakpoints [b_1, ..., b_K] (m/s, increasing) and any of
+# w_lateral_offset, w_heading, w_curvature, w_curvature_rate as [w_1, ..., w_K]
+# (log-linear between breakpoints, clamped outside; one value = constant).
 /**:
   ros__parameters:
     w_lateral_offset: 14.9
@@ -14,5 +17,6 @@
     u_max: .inf
     horizon_steps: 30
     sample_time: 0.1
+    speed_breakpoints: [0.0]
     qp_solver: osqp
     publish_path: true

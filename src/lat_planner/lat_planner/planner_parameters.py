@@ -12,14 +12,21 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Mapping
+from array import array
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any, NamedTuple
 
 import yaml
 
 from lat_planner.errors import ParameterError
-from lat_planner.weights import WEIGHT_NAMES, CostFunctionParameters
+from lat_planner.weights import (
+    STATE_WEIGHT_NAMES,
+    WEIGHT_NAMES,
+    CostFunctionParameters,
+    PlannerWeights,
+    SpeedScheduledCFP,
+)
 
 SOLVERS = ("osqp", "riccati", "active_set")
 # "No bound" as a ROS parameter: |u| >= NO_BOUND. A parameter file may say .inf (rcl's
@@ -93,6 +100,13 @@ PARAMETER_SPECS: dict[str, ParameterSpec] = {
     "sample_time": ParameterSpec(
         "sample time Ts, s; /longitudinal_plan time_from_start must be tau Ts", 1e-3, 10.0
     ),
+    "speed_breakpoints": ParameterSpec(
+        "speeds b_1 < ... < b_K, m/s, of a speed schedule of w_lateral_offset, w_heading, "
+        "w_curvature, w_curvature_rate (each then one value, or one per breakpoint; log-linear "
+        "between breakpoints, clamped outside, at each horizon step's planned speed)",
+        0.0,
+        200.0,
+    ),
 }
 
 
@@ -106,27 +120,41 @@ class PlannerParameters:
     CFP, no bounds, N = 30, Ts = 0.1 s (the same as ``config/planner.yaml``).
     """
 
-    w_lateral_offset: float = 14.9
-    w_heading: float = 3.38e4
-    w_curvature: float = 1.61e6
-    w_curvature_rate: float = 2.34e5
+    w_lateral_offset: float | tuple[float, ...] = 14.9
+    w_heading: float | tuple[float, ...] = 3.38e4
+    w_curvature: float | tuple[float, ...] = 1.61e6
+    w_curvature_rate: float | tuple[float, ...] = 2.34e5
     w_curvature_accel: float = 8.46e3
     decay: float = 1.0
     u_min: float = -math.inf
     u_max: float = math.inf
     horizon_steps: int = 30
     sample_time: float = 0.1
+    speed_breakpoints: tuple[float, ...] = (0.0,)
 
     def __post_init__(self) -> None:
         for name in ("u_min", "u_max"):  # +-NO_BOUND and +-inf are one value: no bound
             value = getattr(self, name)
             if isinstance(value, float) and not math.isnan(value):
                 object.__setattr__(self, name, bound_value(value))
+        # A ROS array (list, array.array) as a tuple; a weight of one value is that value.
+        for name in (*STATE_WEIGHT_NAMES, "speed_breakpoints"):
+            value = getattr(self, name)
+            if isinstance(value, Sequence | array) and not isinstance(value, str):
+                value = tuple(value)
+                if name != "speed_breakpoints" and len(value) == 1:
+                    value = value[0]
+                object.__setattr__(self, name, value)
         self.validate()
 
     def validate(self) -> None:
         """Raise :class:`ParameterError` naming the first invalid parameter and its value."""
+        self._validate_schedule()
         for f in fields(self):
+            if f.name == "speed_breakpoints" or (
+                f.name in STATE_WEIGHT_NAMES and isinstance(getattr(self, f.name), tuple)
+            ):
+                continue  # checked element by element above
             value = getattr(self, f.name)
             wanted = int if f.name == "horizon_steps" else float
             if isinstance(value, bool) or not isinstance(
@@ -146,16 +174,75 @@ class PlannerParameters:
             )
         for name, spec in PARAMETER_SPECS.items():  # the node's ranges, inclusive
             value = getattr(self, name)
-            if name not in ("u_min", "u_max") and not spec.low <= value <= spec.high:
+            if name in ("u_min", "u_max", "speed_breakpoints") or isinstance(value, tuple):
+                continue
+            if not spec.low <= value <= spec.high:
                 raise ParameterError(
                     f"{name} must be in [{spec.low:g}, {spec.high:g}], got {value!r}"
                 )
         if not (math.isfinite(self.sample_time) and self.sample_time > 0.0):
             raise ParameterError(f"sample_time must be finite and > 0 s, got {self.sample_time!r}")
 
-    def cost_function_parameters(self) -> CostFunctionParameters:
-        """The CFP part (validated by :class:`CostFunctionParameters`)."""
-        return CostFunctionParameters(*(getattr(self, n) for n in WEIGHT_NAMES), decay=self.decay)
+    def _validate_schedule(self) -> None:
+        """Breakpoints: numbers in range, increasing; each state weight one value or K."""
+        breakpoints = self.speed_breakpoints
+        if not isinstance(breakpoints, tuple) or not breakpoints:
+            raise ParameterError(
+                f"speed_breakpoints must be an array of 1 or more speeds, got {breakpoints!r}"
+            )
+        spec = PARAMETER_SPECS["speed_breakpoints"]
+        for i, b in enumerate(breakpoints):
+            if isinstance(b, bool) or not isinstance(b, int | float):
+                raise ParameterError(f"speed_breakpoints[{i}] must be a number, got {b!r}")
+            if not spec.low <= b <= spec.high:
+                raise ParameterError(
+                    f"speed_breakpoints[{i}] must be in [{spec.low:g}, {spec.high:g}] m/s, "
+                    f"got {b!r}"
+                )
+            if i and not b > breakpoints[i - 1]:
+                raise ParameterError(
+                    f"speed_breakpoints must increase: [{i - 1}]={breakpoints[i - 1]!r}, "
+                    f"[{i}]={b!r}"
+                )
+        low, high = WEIGHT_RANGE
+        for name in STATE_WEIGHT_NAMES:
+            values = getattr(self, name)
+            if not isinstance(values, tuple):
+                continue
+            if len(values) != len(breakpoints):
+                raise ParameterError(
+                    f"{name} has {len(values)} values: give one, or one per speed breakpoint "
+                    f"({len(breakpoints)})"
+                )
+            for i, w in enumerate(values):
+                if isinstance(w, bool) or not isinstance(w, int | float):
+                    raise ParameterError(f"{name}[{i}] must be a number, got {w!r}")
+                if not low <= w <= high:
+                    raise ParameterError(f"{name}[{i}] must be in [{low:g}, {high:g}], got {w!r}")
+
+    @property
+    def scheduled(self) -> bool:
+        """Whether a state weight depends on the speed (has one value per breakpoint)."""
+        return any(isinstance(getattr(self, n), tuple) for n in STATE_WEIGHT_NAMES)
+
+    def cost_function_parameters(self) -> PlannerWeights:
+        """The CFP part: constant weights (:class:`CostFunctionParameters`) or, when a state
+        weight has one value per breakpoint, a :class:`SpeedScheduledCFP` (single values
+        at every breakpoint)."""
+        if not self.scheduled:
+            weights = (getattr(self, n) for n in WEIGHT_NAMES)
+            return CostFunctionParameters(*map(float, weights), decay=float(self.decay))
+        k = len(self.speed_breakpoints)
+        per_breakpoint = {
+            n: v if isinstance(v := getattr(self, n), tuple) else (v,) * k
+            for n in STATE_WEIGHT_NAMES
+        }
+        return SpeedScheduledCFP(
+            self.speed_breakpoints,
+            **per_breakpoint,
+            w_curvature_accel=float(self.w_curvature_accel),
+            decay=float(self.decay),
+        )
 
     def with_changes(self, changes: Mapping[str, Any]) -> PlannerParameters:
         """A new, validated instance with ``changes`` applied; raise ParameterError otherwise."""
@@ -164,19 +251,33 @@ class PlannerParameters:
             raise ParameterError(f"unknown planner parameter(s): {', '.join(unknown)}")
         return replace(self, **dict(changes))
 
-    def as_dict(self) -> dict[str, float | int]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+    def as_dict(self) -> dict[str, float | int | list[float]]:
+        """Name -> value as a ROS parameter holds it (arrays as lists)."""
+        return {
+            f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+            for f in fields(self)
+        }
 
     @classmethod
-    def from_cfp(cls, cfp: CostFunctionParameters, **others: float | int) -> PlannerParameters:
-        """From a CFP and (optionally) bounds, horizon and sample time."""
-        weights = dict(zip((*WEIGHT_NAMES, "decay"), cfp.as_tuple(), strict=True))
+    def from_cfp(cls, cfp: PlannerWeights, **others: float | int) -> PlannerParameters:
+        """From a CFP (constant or speed-scheduled) and (optionally) bounds, horizon and
+        sample time."""
+        if isinstance(cfp, SpeedScheduledCFP):
+            weights: dict[str, Any] = {n: getattr(cfp, n) for n in STATE_WEIGHT_NAMES}
+            weights["speed_breakpoints"] = cfp.speed_breakpoints
+            weights["w_curvature_accel"] = cfp.w_curvature_accel
+            weights["decay"] = cfp.decay
+        else:
+            weights = dict(zip((*WEIGHT_NAMES, "decay"), cfp.as_tuple(), strict=True))
         return cls(**weights, **others)
 
 
-def yaml_value(value: float | int) -> str:
+def yaml_value(value: float | int | Sequence[float]) -> str:
     """A parameter value as ROS parameter YAML reads it back exactly (also
-    for ``-p name:=value``): integers stay integers, infinities are ``.inf``."""
+    for ``-p name:=value``): integers stay integers, infinities are ``.inf``, arrays
+    ``[a, b, ...]``."""
+    if isinstance(value, Sequence):
+        return "[" + ", ".join(yaml_value(float(v)) for v in value) + "]"
     if isinstance(value, int):
         return str(value)
     if math.isinf(value):

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lat_planner.vehicle_model import STATE_DIM, discrete_model
-from lat_planner.weights import CostFunctionParameters
+from lat_planner.weights import PlannerWeights
 
 
 @dataclass(frozen=True)
@@ -89,10 +89,10 @@ def predict_states(problem: PlanningProblem) -> StatePrediction:
     return StatePrediction(free, gain)
 
 
-def condense(problem: PlanningProblem, cfp: CostFunctionParameters) -> CondensedQP:
+def condense(problem: PlanningProblem, cfp: PlannerWeights) -> CondensedQP:
     """H, g and the input bounds of eq. 3 for one planning step."""
     n = problem.horizon_steps
-    state_weights, input_weights = cfp.horizon_weights(n)
+    state_weights, input_weights = cfp.horizon_weights(n, problem.speeds_mps)
     prediction = predict_states(problem)
     error = prediction.free - problem.desired_states()
     root_state = np.sqrt(state_weights)
@@ -117,9 +117,9 @@ def planned_states(problem: PlanningProblem, inputs: NDArray[np.float64]) -> NDA
 
 
 def planner_objective(
-    problem: PlanningProblem, cfp: CostFunctionParameters, inputs: NDArray[np.float64]
+    problem: PlanningProblem, cfp: PlannerWeights, inputs: NDArray[np.float64]
 ) -> float:
     """J_hat of eq. 2 evaluated directly on the state trajectory (for checks)."""
-    state_weights, input_weights = cfp.horizon_weights(problem.horizon_steps)
+    state_weights, input_weights = cfp.horizon_weights(problem.horizon_steps, problem.speeds_mps)
     error = planned_states(problem, inputs) - problem.desired_states()
     return float(np.sum(state_weights * error**2) + np.sum(input_weights * inputs**2))

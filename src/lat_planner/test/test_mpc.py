@@ -11,7 +11,13 @@ from lat_planner.qp import PlanningProblem, planned_states
 from lat_planner.qp_solver import OsqpSolver, QPSolution
 from lat_planner.weights import CostFunctionParameters
 
-from .conftest import SET_A, exact_model, random_cfp, random_problem
+from .conftest import (
+    SET_A,
+    exact_model,
+    independent_least_squares,
+    random_cfp,
+    random_problem,
+)
 
 
 class FixedSolver:
@@ -101,3 +107,39 @@ def test_solve_is_deterministic_and_history_free(rng: np.random.Generator) -> No
     again = [plan_step(p, cfp).inputs for p in reversed(problems)][::-1]
     for a, b in zip(first, again, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def _weight_by_hand(v: float, breakpoints: tuple, values: tuple) -> float:
+    """w(v) = w_j^(1-t) w_{j+1}^t on [b_j, b_{j+1}], clamped outside (written anew here)."""
+    if v <= breakpoints[0]:
+        return values[0]
+    if v >= breakpoints[-1]:
+        return values[-1]
+    j = max(i for i, b in enumerate(breakpoints) if b <= v)
+    t = (v - breakpoints[j]) / (breakpoints[j + 1] - breakpoints[j])
+    return values[j] ** (1 - t) * values[j + 1] ** t
+
+
+def test_a_speed_scheduled_plan_is_the_least_squares_plan_of_its_per_step_weights(
+    rng: np.random.Generator,
+) -> None:
+    """Eq. 3 with Q_tau = beta^tau diag(w(v_tau)), solved by OSQP, against stacked least
+    squares whose per-step weights are computed by hand."""
+    from lat_planner.weights import SpeedScheduledCFP
+
+    for _ in range(5):
+        problem = random_problem(rng)
+        breakpoints = (12.0, 18.0, 24.0)
+        base = np.array(SET_A[:4])
+        weights = [tuple(w * rng.uniform(0.1, 10.0, 3)) for w in base]
+        cfp = SpeedScheduledCFP(breakpoints, *weights, SET_A[4], decay=0.95)
+        n = problem.horizon_steps
+        speeds = np.append(problem.speeds_mps, problem.speeds_mps[-1])
+        per_step = np.array([[_weight_by_hand(v, breakpoints, w) for w in weights] for v in speeds])
+        constant = CostFunctionParameters(1.0, 1.0, 1.0, 1.0, SET_A[4], decay=0.95)
+        root, target = independent_least_squares(problem, constant)
+        # Rescale the state rows of the unit-weight least squares by sqrt(w_tau).
+        scale = np.concatenate([np.sqrt(per_step).ravel(), np.ones(n)])
+        want = np.linalg.lstsq(root * scale[:, None], target * scale, rcond=None)[0]
+        got = plan_step(problem, cfp).inputs
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-6 * np.max(np.abs(want)))

@@ -492,3 +492,53 @@ def test_the_planned_path_goes_to_a_subscriber(sim: object, comma_section: objec
         motion = vehicle_inputs(comma_section, k, states[k])[0]
         start = path.poses[0].pose.position
         assert math.hypot(start.x - motion.x_m, start.y - motion.y_m) < 1e-6
+
+
+def test_a_speed_schedule_set_live_plans_with_each_steps_speed(
+    sim: object, comma_section: object
+) -> None:
+    """A schedule set in one atomic request: the node's plans equal the core's with the
+    same schedule (1e-9); changing breakpoint i's weight leaves every plan bit-identical
+    until the first step whose horizon speeds reach into (b_{i-1}, b_{i+1})."""
+    from lat_planner.weights import SpeedScheduledCFP
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    breakpoints = [8.0, 12.0, 16.0, 20.0]  # the section speeds up from 8 to 20 m/s
+    heading = [2e4, 3e4, 5e4, 8e4]
+    steps = 100
+
+    def run_with(w_heading: list[float]) -> object:
+        client = AsyncParameterClient(sim, "/lat_planner")
+        future = client.set_parameters_atomically(
+            [
+                Parameter("speed_breakpoints", value=breakpoints),
+                Parameter("w_heading", value=w_heading),
+                Parameter("w_curvature_rate", value=[1e5, 2e5, 4e5, 8e5]),
+            ]
+        )
+        sim._spinner.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.result().result.successful, future.result().result.reason
+        return sim.run_section(comma_section, max_steps=steps, first_retry_s=0.5)
+
+    first = run_with(heading)
+    schedule = PlannerParameters().with_changes(
+        {"speed_breakpoints": breakpoints, "w_heading": heading,
+         "w_curvature_rate": [1e5, 2e5, 4e5, 8e5]}
+    ).cost_function_parameters()  # fmt: skip
+    assert isinstance(schedule, SpeedScheduledCFP)
+    want = offline_plans(comma_section, first.result.states, schedule)
+    for k in range(want.shape[0]):
+        assert_same_plan(first.trajectories[k], want[k], k)
+
+    changed = run_with([*heading[:3], 1e6])  # breakpoint i = 3 (20 m/s): speeds above 16
+    horizon_speeds = comma_section.v_plan[: steps - 1]
+    reaches = (horizon_speeds > breakpoints[2]).any(axis=1)
+    first_inside = int(np.argmax(reaches))
+    assert 10 < first_inside < steps - 10  # the test sees both kinds of step
+    assert np.array_equal(
+        first.trajectories[:first_inside], changed.trajectories[:first_inside], equal_nan=True
+    )
+    assert not np.array_equal(
+        first.trajectories[first_inside], changed.trajectories[first_inside], equal_nan=True
+    )

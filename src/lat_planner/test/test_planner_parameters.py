@@ -5,6 +5,7 @@ params file written by parameters_yaml read back exactly by YAML and by rclpy.""
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import FrozenInstanceError, fields
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from lat_planner.planner_parameters import (
     parameters_yaml,
     yaml_value,
 )
-from lat_planner.weights import CostFunctionParameters
+from lat_planner.weights import CostFunctionParameters, SpeedScheduledCFP
 
 PACKAGE = Path(__file__).resolve().parents[1]
 CHANGED = {"w_heading": 1e5, "decay": 0.8, "u_min": -2e-3, "u_max": 2e-3, "horizon_steps": 25}
@@ -92,7 +93,9 @@ def test_every_field_has_a_spec_whose_range_holds_the_default() -> None:
     assert list(PARAMETER_SPECS) == [f.name for f in fields(PlannerParameters)]
     assert list(defaults.as_dict()) == list(PARAMETER_SPECS)
     for name, spec in PARAMETER_SPECS.items():
-        assert spec.low <= getattr(defaults, name) <= spec.high, name
+        value = getattr(defaults, name)
+        for element in value if isinstance(value, tuple) else (value,):
+            assert spec.low <= element <= spec.high, name
         assert spec.description
     assert isinstance(PARAMETER_SPECS["horizon_steps"].low, int)
 
@@ -138,5 +141,57 @@ def test_parameters_yaml_round_trips_through_rclpy(tmp_path: Path) -> None:
         parameters.as_dict()
     )
     for name, parameter in loaded.items():
-        wanted = "INTEGER" if name == "horizon_steps" else "DOUBLE"
+        wanted = {"horizon_steps": "INTEGER", "speed_breakpoints": "DOUBLE_ARRAY"}.get(
+            name, "DOUBLE"
+        )
         assert parameter.value.type == getattr(ParameterType, f"PARAMETER_{wanted}"), name
+
+
+SCHEDULE = {
+    "speed_breakpoints": [10.0, 20.0, 30.0],
+    "w_heading": [1e4, 3e4, 9e4],
+    "w_curvature_rate": array("d", [1e5, 2e5, 4e5]),  # as rclpy gives a double array
+}
+
+
+def test_a_speed_schedule_is_arrays_and_single_values_stay_constant() -> None:
+    parameters = PlannerParameters().with_changes(SCHEDULE)
+    assert parameters.scheduled
+    cfp = parameters.cost_function_parameters()
+    assert isinstance(cfp, SpeedScheduledCFP)
+    assert cfp.speed_breakpoints == (10.0, 20.0, 30.0)
+    assert cfp.w_heading == (1e4, 3e4, 9e4)
+    assert cfp.w_curvature_rate == (1e5, 2e5, 4e5)
+    assert cfp.w_lateral_offset == (14.9,) * 3  # a single value: the same at every speed
+    # Breakpoints alone, or weights of one value each, are today's constant CFP.
+    for changes in ({"speed_breakpoints": [10.0, 20.0]}, {"w_heading": [2e4]}):
+        constant = PlannerParameters().with_changes(changes)
+        assert not constant.scheduled
+        assert isinstance(constant.cost_function_parameters(), CostFunctionParameters)
+    assert PlannerParameters().with_changes({"w_heading": [2e4]}).w_heading == 2e4
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"w_heading": [1.0, 2.0]}, r"w_heading has 2 values: give one, or one per speed"),
+        ({**SCHEDULE, "speed_breakpoints": [10.0, 30.0, 20.0]}, "speed_breakpoints must increase"),
+        ({"speed_breakpoints": []}, "an array of 1 or more speeds"),
+        ({"speed_breakpoints": [1e3]}, r"speed_breakpoints\[0\] must be in \[0, 200\] m/s"),
+        ({**SCHEDULE, "w_heading": [1.0, 0.0, 1.0]}, r"w_heading\[1\] must be in \[1e-12, "),
+        ({**SCHEDULE, "w_heading": [1.0, "x", 1.0]}, r"w_heading\[1\] must be a number"),
+    ],
+)
+def test_a_bad_schedule_is_refused_naming_the_parameter(changes: dict, match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        PlannerParameters().with_changes(changes)
+
+
+def test_a_schedule_round_trips_through_its_params_file() -> None:
+    parameters = PlannerParameters().with_changes(SCHEDULE)
+    loaded = yaml.safe_load(parameters_yaml(parameters))["/**"]["ros__parameters"]
+    assert PlannerParameters(**loaded) == parameters
+    assert loaded["w_heading"] == [1e4, 3e4, 9e4] and loaded["w_lateral_offset"] == 14.9
+    assert yaml_value([10.0, 20.5]) == "[10.0, 20.5]"
+    scheduled = parameters.cost_function_parameters()
+    assert PlannerParameters.from_cfp(scheduled).cost_function_parameters() == scheduled

@@ -47,7 +47,9 @@ def test_other_steps_shape_or_nan_pattern_is_infinitely_different() -> None:
 @pytest.mark.parametrize("bag", goldens.GOLDEN_BAGS)
 def test_stored_parameters_are_valid_planner_parameters(bag: str) -> None:
     stored = goldens.stored_parameters(BAGS, bag)
-    assert PlannerParameters(**stored).as_dict() == stored
+    # Stored before speed schedules: a params file without them stays valid, as it was.
+    got = PlannerParameters(**stored).as_dict()
+    assert {name: got[name] for name in stored} == stored
     with np.load(goldens.goldens_dir(BAGS) / f"{bag}.npz") as data:
         # Every one of the GOLDEN_STEPS raw steps of the sample bags gets a plan.
         assert data["stamps"].shape == (goldens.GOLDEN_STEPS,)

@@ -86,7 +86,7 @@ from lat_planner.ros.topics import (
     stamp_to_ns,
 )
 from lat_planner.stamps_and_frames import NS_PER_S, stamp_text
-from lat_planner.weights import CostFunctionParameters
+from lat_planner.weights import STATE_WEIGHT_NAMES, PlannerWeights
 
 NODE_NAME = "lat_planner"
 WARN_THROTTLE_S = 2.0
@@ -105,12 +105,35 @@ PATH_TOPIC = "~/path"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 STARTUP_PARAMETERS = ("qp_solver", "publish_path", "wait_for_accel", "max_lane_age")
 BOUNDS = ("u_min", "u_max")
+# Whether plan_step_structured (qp_solver riccati) takes a SpeedScheduledCFP.
+STRUCTURED_TAKES_SCHEDULES = False
 # The EventsExecutor spins in slices this long, checking for shutdown in between.
 SPIN_SLICE_S = 0.2
 
 
 def _descriptor(name: str) -> ParameterDescriptor:
     spec = PARAMETER_SPECS[name]
+    if name == "speed_breakpoints":
+        return ParameterDescriptor(
+            name=name,
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+            description=spec.description,
+            additional_constraints=f"increasing, each in [{spec.low:g}, {spec.high:g}] m/s",
+        )
+    if name in STATE_WEIGHT_NAMES:
+        # A double (a constant weight, as every params file before schedules) or a double
+        # array of one value per speed breakpoint: typed dynamically, checked by
+        # PlannerParameters (the range below applies to a double; an array's elements
+        # are checked against the same range there).
+        return ParameterDescriptor(
+            name=name,
+            dynamic_typing=True,
+            description=f"{spec.description}; or one per speed_breakpoints value",
+            additional_constraints=f"double or double array, each in [{spec.low:g}, {spec.high:g}]",
+            floating_point_range=[
+                FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)
+            ],
+        )
     if isinstance(spec.low, int) and isinstance(spec.high, int):
         return ParameterDescriptor(
             name=name,
@@ -125,6 +148,20 @@ def _descriptor(name: str) -> ParameterDescriptor:
         floating_point_range=[
             FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)
         ],
+    )
+
+
+def _weight_type_error(parameter: Parameter) -> str:
+    """Why a state weight's new value has the wrong type ("" if it has a right one): a
+    double, or a double array (typed dynamically, so the node checks it itself)."""
+    if parameter.name not in STATE_WEIGHT_NAMES or parameter.type_ in (
+        Parameter.Type.DOUBLE,
+        Parameter.Type.DOUBLE_ARRAY,
+    ):
+        return ""
+    return (
+        f"Wrong parameter type for {parameter.name}: a double or a double array (one per "
+        f"speed_breakpoints value), got {parameter.type_.name.lower()}"
     )
 
 
@@ -184,9 +221,13 @@ class PlannerNode(Node):
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)],
             ),
         )
+        for name in STATE_WEIGHT_NAMES:
+            reason = _weight_type_error(self.get_parameter(name))
+            if reason:
+                raise ParameterError(reason)
         values = {f.name: self.get_parameter(f.name).value for f in fields(PlannerParameters)}
         parameters = PlannerParameters(**values)  # ParameterError on a bad params file
-        self._active: tuple[PlannerParameters, CostFunctionParameters] = (
+        self._active: tuple[PlannerParameters, PlannerWeights] = (
             parameters,
             parameters.cost_function_parameters(),
         )
@@ -196,6 +237,7 @@ class PlannerNode(Node):
                 f"qp_solver must be one of {', '.join(SOLVERS)}, got {solver_name!r}"
             )
         self._structured = solver_name == "riccati"
+        self._check_solver_takes(parameters)
         self._solver = None if self._structured else make_solver(solver_name)
         self._publish_path = bool(self.get_parameter("publish_path").value)
         self._wait_for_accel = bool(self.get_parameter("wait_for_accel").value)
@@ -238,6 +280,13 @@ class PlannerNode(Node):
 
     # -- parameters ------------------------------------------------------------
 
+    def _check_solver_takes(self, parameters: PlannerParameters) -> None:
+        if self._structured and parameters.scheduled and not STRUCTURED_TAKES_SCHEDULES:
+            raise ParameterError(
+                "qp_solver riccati plans with constant weights only: speed-scheduled weights "
+                "(a weight with one value per speed_breakpoints value) need osqp or active_set"
+            )
+
     @staticmethod
     def _finite_bounds(parameters: list[Parameter]) -> list[Parameter]:
         out = []
@@ -255,6 +304,10 @@ class PlannerNode(Node):
                     reason=f"{p.name} is fixed at start-up ({self._startup[p.name]!r}): restart "
                     f"the node with -p {p.name}:=...",
                 )
+        for p in changed:
+            reason = _weight_type_error(p)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
         names = {f.name for f in fields(PlannerParameters)}
         changes = {p.name: p.value for p in changed if p.name in names}
         if not changes:
@@ -262,6 +315,7 @@ class PlannerNode(Node):
         try:
             candidate = self._active[0].with_changes(changes)
             cfp = candidate.cost_function_parameters()
+            self._check_solver_takes(candidate)
         except ParameterError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._active = (candidate, cfp)  # one assignment: the next cycle sees all or nothing
@@ -440,7 +494,7 @@ class PlannerNode(Node):
             ],
         )
 
-    def _solve(self, problem: Any, cfp: CostFunctionParameters) -> Plan:
+    def _solve(self, problem: Any, cfp: PlannerWeights) -> Plan:
         if self._structured:
             return plan_step_structured(problem, cfp)
         return plan_step(problem, cfp, self._solver)
