@@ -29,8 +29,8 @@ def sim_node():
 
 
 BAGS = Path(__file__).resolve().parents[3] / "bags"
-# Measured here (whole bags, set A): ROS vs offline J 1.6e-4 (synthetic_highway),
-# 1.7e-4 (udacity_hmb1), 1.5e-5 (comma2k19_example1): the planner projects the
+# Measured here (whole bags, set A): ROS vs offline J 2.5e-5 (synthetic_highway),
+# 2.2e-4 (udacity_hmb1), 2.0e-4 (comma2k19_example1): the planner projects the
 # vehicle onto the estimate and reads the reference from its foot, offline uses the
 # precomputed delta_d and the centreline point's foot (README, "ROS == offline").
 

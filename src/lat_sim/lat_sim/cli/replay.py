@@ -9,7 +9,7 @@ BAG is a raw bag (prepared in memory with ``lat_sim.data.prepare.prepare_drive``
 default options) or prepared ``.npz`` sections (a file or a directory). It
 prints the JSON of ``lat_sim evaluate``; with the planner's CFP the same as
 ``evaluate --cfp`` it gives the same cost to the "ROS == offline" contract
-(1e-3 relative; measured 1.5e-5 to 1.7e-4 on the sample bags): the planner
+(1e-3 relative; measured 2.5e-5 to 2.2e-4 on the sample bags): the planner
 projects the vehicle onto the lane estimate, offline uses the precomputed
 ``delta_d`` (README, "ROS == offline"; the rounding of the messages themselves,
 in ``lat_planner.ros.topics``, is far smaller).
