@@ -308,12 +308,30 @@ def plan_bounded(  # type: ignore[no-untyped-def]
     number of Riccati passes, -1 on failure; ``u`` receives the plan and
     ``fixed`` its active set.
     """
+    return plan_bounded_from(
+        0, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, x0, u, fixed, u_fixed, gains,
+        work,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def plan_bounded_from(  # type: ignore[no-untyped-def]
+    first_round, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, x0, u, fixed, u_fixed,
+    gains, work,
+):  # fmt: skip
+    """:func:`plan_bounded` from its round ``first_round`` on, for a caller that made
+    the rounds before itself with the same arithmetic (the vectorised block kernel,
+    :mod:`lat_planner.structured_qp_block`): ``fixed``/``u_fixed`` hold the set the
+    next round starts from; with ``first_round = _PDAS_ITERATIONS``, ``u`` is the
+    plan of that set and the primal method starts at once. Returns what
+    ``plan_bounded`` returns (passes counted from round 0).
+    """
     n = v_row.shape[0]
     grad = work[1]
     scale = work[2]
     span = hi - lo if math.isfinite(hi - lo) else 1.0
     tol = _BOX_TOL * span
-    for it in range(_PDAS_ITERATIONS):
+    for it in range(first_round, _PDAS_ITERATIONS):
         riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, fixed, u_fixed, gains)
         roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
         last = it == _PDAS_ITERATIONS - 1

@@ -35,120 +35,19 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from lat_planner.structured_qp import plan_bounded, riccati_gains, step_model
+from lat_planner.structured_qp_block import BLOCK
 from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
-from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
+from lat_sim.closed_loop.block_kernel import population_kernel_blocks
 from lat_sim.closed_loop.evaluation import Evaluation, SectionCost
+from lat_sim.closed_loop.pair_kernel import (
+    ACTIVE_SET_FAILED,
+    NOT_FINITE,
+    population_kernel_pairs,
+)
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.errors import EvaluationError
-
-# Status of a (candidate, section) pair after the kernel.
-_OK = 0
-_ACTIVE_SET_FAILED = 1  # recomputed by the reference evaluator
-_NOT_FINITE = 2  # the closed loop diverged: cost is +inf
-
-
-@njit(cache=True)
-def _simulate_pair(  # type: ignore[no-untyped-def]
-    cfp, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true, counts
-):
-    """J of one candidate on one section (eq. 10-11); returns (J, status).
-
-    ``counts[0]`` receives the number of steps whose plan has an active
-    bound, ``counts[1]`` the number of Riccati passes.
-    """
-    n = v_plan.shape[1]
-    w0, w1, w2, w3, r, beta = cfp[0], cfp[1], cfp[2], cfp[3], cfp[4], cfp[5]
-    q0, q1, q2, q3, qr = dq[0], dq[1], dq[2], dq[3], dq[4]
-    bounded = lo > -np.inf or hi < np.inf
-    gains = np.empty((n, 10))
-    fixed = np.zeros(n, dtype=np.int8)
-    u_fixed = np.zeros(n)
-    u = np.empty(n)
-    work = np.empty((3, n))
-    xk = np.empty(4)
-    x0, x1, x2, x3 = x_init[0], x_init[1], x_init[2], x_init[3]
-    cost = 0.0
-    constrained = 0
-    passes = 0
-    status = _OK
-    for k in range(start, stop):
-        # Stage cost of row k against the true centreline (eq. 11).
-        e1 = x1 - ref_true[k, 0]
-        e2 = x2 - ref_true[k, 1]
-        e3 = x3 - ref_true[k, 2]
-        cost += q0 * x0 * x0 + q1 * e1 * e1 + q2 * e2 * e2 + q3 * e3 * e3
-        if k == stop - 1:
-            break  # the last row has a state but no input
-        if not (math.isfinite(cost) and math.isfinite(x0 + x1 + x2 + x3)):
-            status = _NOT_FINITE
-            break
-        v_row = v_plan[k]
-        ref_row = ref_plan[k]
-        # Reference switch (eq. 8): plan from the state relative to the estimate.
-        xk[0] = x0 + delta_d[k]
-        xk[1] = x1
-        xk[2] = x2
-        xk[3] = x3
-        if bounded:
-            its = plan_bounded(
-                v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, xk, u, fixed,
-                u_fixed, gains, work,
-            )  # fmt: skip
-            if its < 0:
-                status = _ACTIVE_SET_FAILED
-                break
-            passes += its
-            # The reference clips the solver's plan to the box (mpc.plan_step).
-            u0 = min(max(u[0], lo), hi)
-            active = fixed[0] != 0
-            # Warm start of the next step: this active set, one step on.
-            for tau in range(n - 1):
-                fixed[tau] = fixed[tau + 1]
-                u_fixed[tau] = u_fixed[tau + 1]
-                active = active or fixed[tau] != 0
-            fixed[n - 1] = 0
-            if active:
-                constrained += 1
-        else:
-            riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, fixed, u_fixed, gains)
-            passes += 1
-            g = gains[0]
-            u0 = g[4] - (g[0] * xk[0] + g[1] * x1 + g[2] * x2 + g[3] * x3)
-        cost += qr * u0 * u0
-        # Simulation step along the true centreline (eq. 10).
-        a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, D0 = step_model(v_sim[k], ts)
-        y0 = x0 + a01 * x1 + a02 * x2 + a03 * x3 + B0 * u0 + D0 * ref_true[k, 0]
-        y1 = x1 + a12 * x2 + a13 * x3 + B1 * u0
-        y2 = x2 + a23 * x3 + B2 * u0
-        y3 = x3 + B3 * u0
-        x0, x1, x2, x3 = y0, y1, y2, y3
-    counts[0] = constrained
-    counts[1] = passes
-    if status == _OK and not math.isfinite(cost):
-        status = _NOT_FINITE
-    return cost, status
-
-
-@njit(cache=True, parallel=True)
-def _population_kernel(  # type: ignore[no-untyped-def]
-    cfps, dq, order, offsets, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true,
-    costs, status, counts,
-):  # fmt: skip
-    """All (candidate, section) pairs in ``order`` (longest first), in parallel."""
-    n_sections = offsets.shape[0] - 1
-    for i in prange(order.shape[0]):
-        pair = order[i]
-        p = pair // n_sections
-        s = pair % n_sections
-        cost, st = _simulate_pair(
-            cfps[p], dq, offsets[s], offsets[s + 1], x_init[s], ts[s], lo[s], hi[s],
-            v_plan, ref_plan, delta_d, v_sim, ref_true, counts[p, s],
-        )  # fmt: skip
-        costs[p, s] = cost
-        status[p, s] = st
 
 
 @dataclass(frozen=True)
@@ -218,16 +117,59 @@ class FastEvaluator:
         dcfp: DesiredCostFunctionParameters | Sequence[float],
         *,
         return_counts: bool = False,
+        kernel: str = "block",
     ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         """Per-section J (eq. 11) of each candidate, shape (P, S).
 
         ``cfps`` is (P, 6): ``(w_d, w_theta, w_kappa, w_kappa_dot, w_kappa_ddot,
         beta)`` per row. A diverged closed loop gives ``+inf``. With
         ``return_counts`` also, per (P, S), the number of steps whose plan has an
-        active bound and the number of Riccati passes the kernel made.
+        active bound and the number of Riccati passes (as the scalar kernel counts
+        them). ``kernel``: ``"block"`` (vectorised across candidates, the default)
+        or ``"pair"`` (the scalar reference form, one candidate at a time).
         """
         cfp_array = _check_cfps(cfps)
         dq = _dcfp_array(dcfp)
+        if kernel == "block":
+            costs, status, counts = self._run_blocks(cfp_array, dq)
+        elif kernel == "pair":
+            costs, status, counts = self._run_pairs(cfp_array, dq)
+        else:
+            raise ValueError(f"unknown kernel {kernel!r}; choose block or pair")
+        for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
+            costs[p, s] = _reference_cost(self.sections[s], cfp_array[p], dcfp)
+        costs[status == NOT_FINITE] = np.inf
+        costs[~np.isfinite(costs)] = np.inf
+        if return_counts:
+            return costs, counts[:, :, 0], counts[:, :, 1]
+        return costs
+
+    def _run_blocks(
+        self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        n_pop, n_sec = cfp_array.shape[0], len(self.sections)
+        n_blocks = -(-n_pop // BLOCK)
+        # Padding lanes repeat the last candidate (valid numbers); their results are dropped.
+        padded = np.empty((n_blocks * BLOCK, 6))
+        padded[:n_pop] = cfp_array
+        padded[n_pop:] = cfp_array[-1]
+        # Work items: longest section first, then its blocks.
+        item_section = np.repeat(self.by_length, n_blocks)
+        item_block = np.tile(np.arange(n_blocks, dtype=np.int64), n_sec)
+        costs = np.empty((n_blocks * BLOCK, n_sec))
+        status = np.zeros((n_blocks * BLOCK, n_sec), dtype=np.int64)
+        counts = np.zeros((n_blocks * BLOCK, n_sec, 2), dtype=np.int64)
+        with numba.parallel_chunksize(1):
+            population_kernel_blocks(
+                padded, dq, item_section, item_block, self.offsets, self.x_init, self.ts,
+                self.u_min, self.u_max, self.v_plan, self.ref_plan, self.delta_d, self.v_sim,
+                self.ref_true, costs, status, counts,
+            )  # fmt: skip
+        return costs[:n_pop], status[:n_pop], counts[:n_pop]
+
+    def _run_pairs(
+        self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         n_pop, n_sec = cfp_array.shape[0], len(self.sections)
         costs = np.empty((n_pop, n_sec))
         status = np.zeros((n_pop, n_sec), dtype=np.int64)
@@ -235,18 +177,12 @@ class FastEvaluator:
         # Pairs ordered longest section first, so the threads finish together.
         order = (np.arange(n_pop)[None, :] * n_sec + self.by_length[:, None]).ravel()
         with numba.parallel_chunksize(1):
-            _population_kernel(
+            population_kernel_pairs(
                 cfp_array, dq, order, self.offsets, self.x_init, self.ts, self.u_min,
                 self.u_max, self.v_plan, self.ref_plan, self.delta_d, self.v_sim,
                 self.ref_true, costs, status, counts,
             )  # fmt: skip
-        for p, s in zip(*np.nonzero(status == _ACTIVE_SET_FAILED), strict=True):
-            costs[p, s] = _reference_cost(self.sections[s], cfp_array[p], dcfp)
-        costs[status == _NOT_FINITE] = np.inf
-        costs[~np.isfinite(costs)] = np.inf
-        if return_counts:
-            return costs, counts[:, :, 0], counts[:, :, 1]
-        return costs
+        return costs, status, counts
 
     def evaluate(
         self,

@@ -1,0 +1,126 @@
+"""The closed loop (paper eq. 10) and J (eq. 11) of one candidate on one section: the
+scalar reference form of the fast evaluator's kernel.
+
+One (candidate, section) pair per call, the plan of every step by
+:func:`lat_planner.structured_qp.plan_bounded` (bounds) or
+:func:`lat_planner.structured_qp.riccati_gains` (none), from the
+reference-switched state (eq. 8-9), warm-started with the previous step's
+active set shifted by one step. :mod:`lat_sim.closed_loop.block_kernel` (the
+vectorised kernel the evaluator runs) must give its J to 1e-12 relative; tests
+compare the two, and ``FastEvaluator.evaluate_population(..., kernel="pair")``
+runs this one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from lat_planner.structured_qp import plan_bounded, riccati_gains, step_model
+from numba import njit, prange
+
+# Status of a (candidate, section) pair after the kernel.
+OK = 0
+ACTIVE_SET_FAILED = 1  # recomputed by the reference evaluator
+NOT_FINITE = 2  # the closed loop diverged: cost is +inf
+
+
+@njit(cache=True)
+def simulate_pair(  # type: ignore[no-untyped-def]
+    cfp, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true, counts
+):
+    """J of one candidate on one section (eq. 10-11); returns (J, status).
+
+    ``counts[0]`` receives the number of steps whose plan has an active
+    bound, ``counts[1]`` the number of Riccati passes.
+    """
+    n = v_plan.shape[1]
+    w0, w1, w2, w3, r, beta = cfp[0], cfp[1], cfp[2], cfp[3], cfp[4], cfp[5]
+    q0, q1, q2, q3, qr = dq[0], dq[1], dq[2], dq[3], dq[4]
+    bounded = lo > -np.inf or hi < np.inf
+    gains = np.empty((n, 10))
+    fixed = np.zeros(n, dtype=np.int8)
+    u_fixed = np.zeros(n)
+    u = np.empty(n)
+    work = np.empty((3, n))
+    xk = np.empty(4)
+    x0, x1, x2, x3 = x_init[0], x_init[1], x_init[2], x_init[3]
+    cost = 0.0
+    constrained = 0
+    passes = 0
+    status = OK
+    for k in range(start, stop):
+        # Stage cost of row k against the true centreline (eq. 11).
+        e1 = x1 - ref_true[k, 0]
+        e2 = x2 - ref_true[k, 1]
+        e3 = x3 - ref_true[k, 2]
+        cost += q0 * x0 * x0 + q1 * e1 * e1 + q2 * e2 * e2 + q3 * e3 * e3
+        if k == stop - 1:
+            break  # the last row has a state but no input
+        if not (math.isfinite(cost) and math.isfinite(x0 + x1 + x2 + x3)):
+            status = NOT_FINITE
+            break
+        v_row = v_plan[k]
+        ref_row = ref_plan[k]
+        # Reference switch (eq. 8): plan from the state relative to the estimate.
+        xk[0] = x0 + delta_d[k]
+        xk[1] = x1
+        xk[2] = x2
+        xk[3] = x3
+        if bounded:
+            its = plan_bounded(
+                v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, xk, u, fixed,
+                u_fixed, gains, work,
+            )  # fmt: skip
+            if its < 0:
+                status = ACTIVE_SET_FAILED
+                break
+            passes += its
+            # The reference clips the solver's plan to the box (mpc.plan_step).
+            u0 = min(max(u[0], lo), hi)
+            active = fixed[0] != 0
+            # Warm start of the next step: this active set, one step on.
+            for tau in range(n - 1):
+                fixed[tau] = fixed[tau + 1]
+                u_fixed[tau] = u_fixed[tau + 1]
+                active = active or fixed[tau] != 0
+            fixed[n - 1] = 0
+            if active:
+                constrained += 1
+        else:
+            riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, fixed, u_fixed, gains)
+            passes += 1
+            g = gains[0]
+            u0 = g[4] - (g[0] * xk[0] + g[1] * x1 + g[2] * x2 + g[3] * x3)
+        cost += qr * u0 * u0
+        # Simulation step along the true centreline (eq. 10).
+        a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, D0 = step_model(v_sim[k], ts)
+        y0 = x0 + a01 * x1 + a02 * x2 + a03 * x3 + B0 * u0 + D0 * ref_true[k, 0]
+        y1 = x1 + a12 * x2 + a13 * x3 + B1 * u0
+        y2 = x2 + a23 * x3 + B2 * u0
+        y3 = x3 + B3 * u0
+        x0, x1, x2, x3 = y0, y1, y2, y3
+    counts[0] = constrained
+    counts[1] = passes
+    if status == OK and not math.isfinite(cost):
+        status = NOT_FINITE
+    return cost, status
+
+
+@njit(cache=True, parallel=True)
+def population_kernel_pairs(  # type: ignore[no-untyped-def]
+    cfps, dq, order, offsets, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true,
+    costs, status, counts,
+):  # fmt: skip
+    """All (candidate, section) pairs in ``order`` (longest first), in parallel."""
+    n_sections = offsets.shape[0] - 1
+    for i in prange(order.shape[0]):
+        pair = order[i]
+        p = pair // n_sections
+        s = pair % n_sections
+        cost, st = simulate_pair(
+            cfps[p], dq, offsets[s], offsets[s + 1], x_init[s], ts[s], lo[s], hi[s],
+            v_plan, ref_plan, delta_d, v_sim, ref_true, counts[p, s],
+        )  # fmt: skip
+        costs[p, s] = cost
+        status[p, s] = st
