@@ -94,6 +94,22 @@ def lane_buffers(
 
 
 @njit(**_KERNEL)
+def bounded_scratch(horizon_steps: int):  # type: ignore[no-untyped-def]
+    """Work arrays of :func:`plan_bounded_block`: per-lane flags, and one lane's plan,
+    working set, gains and state for the scalar rounds."""
+    n = horizon_steps
+    return (
+        np.zeros(BLOCK, dtype=np.int64),
+        np.zeros(n),
+        np.zeros(n, dtype=np.int8),
+        np.zeros(n),
+        np.zeros((n, 10)),
+        np.zeros((3, n)),
+        np.zeros(4),
+    )
+
+
+@njit(**_KERNEL)
 def set_weights(buf, cfps):  # type: ignore[no-untyped-def]
     """Lanes 0..len(cfps)-1 get the CFP rows ``(w_d, w_theta, w_kappa, w_kappa_dot,
     w_kappa_ddot, beta)``; the lanes after them repeat the last row (a valid
@@ -426,7 +442,7 @@ def _update_working_sets(taus, rows, n, lo, hi, tol, last, pending, changed):  #
 
 
 @njit(**_KERNEL)
-def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, passes):  # type: ignore[no-untyped-def]
+def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, passes, scratch):  # type: ignore[no-untyped-def]
     """Exact box-constrained plans (eq. 3) of the lanes with ``pending[j]`` nonzero,
     each from its guessed working set (row ``FIX``), as ``structured_qp.plan_bounded``.
 
@@ -438,13 +454,14 @@ def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, pas
     rounds, then the primal method), so each lane's plan is the scalar
     kernel's. ``passes[j]`` receives lane j's Riccati passes as the scalar
     kernel counts them (-1: the active-set method failed); row ``U`` the plans,
-    ``FIX`` and ``UFIX`` the active sets. Returns the vectorised rounds made.
+    ``FIX`` and ``UFIX`` the active sets; ``scratch`` is :func:`bounded_scratch`'s
+    (allocated once per block, not per step). Returns the vectorised rounds made.
     """
     L = BLOCK
     n = v_row.shape[0]
     span = hi - lo if math.isfinite(hi - lo) else 1.0
     tol = _BOX_TOL * span
-    changed = np.zeros(L, dtype=np.int64)
+    changed, u, fixed, u_fixed, gains, work, x = scratch
     left = 0
     for j in range(L):
         if pending[j] != 0:
@@ -464,12 +481,6 @@ def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, pas
                 passes[j] = rounds
                 left -= 1
     if left > 0:
-        u = np.empty(n)
-        fixed = np.zeros(n, dtype=np.int8)
-        u_fixed = np.empty(n)
-        gains = np.empty((n, 10))
-        work = np.empty((3, n))
-        x = np.empty(4)
         for j in range(L):
             if pending[j] == 0:
                 continue

@@ -36,6 +36,7 @@ from lat_planner.structured_qp_block import (
     X2,
     X3,
     U,
+    bounded_scratch,
     first_input_block,
     lane_buffers,
     plan_bounded_block,
@@ -79,6 +80,7 @@ def simulate_block(  # type: ignore[no-untyped-def]
     lane_passes = np.zeros(L, dtype=np.int64)
     constrained = np.zeros(L, dtype=np.int64)
     passes = np.zeros(L, dtype=np.int64)
+    scratch = bounded_scratch(n)
     for j in range(L):
         sim[_XS0 * L + j] = x_init[0]
         sim[_XS1 * L + j] = x_init[1]
@@ -127,7 +129,9 @@ def simulate_block(  # type: ignore[no-untyped-def]
         if bounded:
             for j in range(L):
                 pending[j] = 1 if sim[_ALIVE * L + j] != 0.0 else 0
-            plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, lane_passes)
+            plan_bounded_block(
+                v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, lane_passes, scratch
+            )
             for j in range(L):
                 if sim[_ALIVE * L + j] != 0.0:
                     if lane_passes[j] < 0:
