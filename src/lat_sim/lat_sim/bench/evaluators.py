@@ -2,11 +2,14 @@
 
 ``python -m lat_sim.bench.evaluators [--json]`` prints the machine, the reference
 evaluator's closed-loop steps per second (OSQP at every step), the fast
-evaluator's on one core and on all cores, and the speed-ups, for input bounds
-inactive (``u_bound = inf``) and active (``u_bound = 2e-3``). A closed-loop
-step is one planning step of one candidate (a population of P candidates on
-sections with M rows makes P (M - 1) steps). The load average is printed too:
-other processes on the machine lower the all-core figure.
+evaluator's (the vectorised block kernel) on one core and on all cores, the
+scalar pair kernel's (its reference form, the fast evaluator before issue 12)
+on the same data, and the speed-ups, for input bounds inactive
+(``u_bound = inf``) and active (``u_bound = 2e-3``). A closed-loop step is one
+planning step of one candidate (a population of P candidates on sections with
+M rows makes P (M - 1) steps). Fast figures are medians of repeats, the kernels
+alternating. The load average is printed too: other processes on the machine
+lower the all-core figure. Data: :mod:`lat_sim.bench.bench_data` (frozen).
 """
 
 from __future__ import annotations
@@ -22,9 +25,9 @@ import numba
 import numpy as np
 from lat_planner.weights import DesiredCostFunctionParameters
 
+from lat_sim.bench.bench_data import BOUNDED_U, evaluator_sections
 from lat_sim.closed_loop.evaluators import evaluate_reference
 from lat_sim.closed_loop.fast_evaluator import FastEvaluator
-from lat_sim.data.synthetic import random_sections
 
 SET_A = DesiredCostFunctionParameters(14.9, 3.38e4, 1.61e6, 2.34e5, 8.46e3)
 
@@ -50,14 +53,24 @@ def population(size: int, seed: int = 0) -> np.ndarray:
     return cfps
 
 
-def best_rate(evaluator: FastEvaluator, cfps: np.ndarray, repeats: int) -> float:
+def median_rates(
+    evaluator: FastEvaluator, cfps: np.ndarray, repeats: int, runs: Sequence[tuple[str, int]]
+) -> dict[tuple[str, int], float]:
+    """Median steps/s of each ``(kernel, threads)`` run, the runs alternating in each
+    repeat so that a change of the machine's load hits them alike."""
     steps = cfps.shape[0] * evaluator.total_steps
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        evaluator.evaluate_population(cfps, SET_A)
-        best = min(best, time.perf_counter() - start)
-    return steps / best
+    threads = numba.config.NUMBA_NUM_THREADS
+    seconds: dict[tuple[str, int], list[float]] = {run: [] for run in runs}
+    try:
+        for _ in range(repeats):
+            for kernel, count in runs:
+                numba.set_num_threads(count)
+                start = time.perf_counter()
+                evaluator.evaluate_population(cfps, SET_A, kernel=kernel)
+                seconds[(kernel, count)].append(time.perf_counter() - start)
+    finally:
+        numba.set_num_threads(threads)
+    return {run: steps / float(np.median(times)) for run, times in seconds.items()}
 
 
 def machine_description() -> str:
@@ -72,36 +85,39 @@ def evaluator_figures(
     reference_seconds: float = 60.0,
     seconds: float = 300.0,
     population_size: int = 48,
-    repeats: int = 3,
+    repeats: int = 7,
 ) -> list[tuple[str, float, str]]:
-    """Reference and fast (1 core, all cores) steps/s, bounds off and on, one process."""
+    """Reference, fast (1 core, all cores) and pair-kernel steps/s, bounds off and on,
+    one process."""
     threads = numba.config.NUMBA_NUM_THREADS
     rows: list[tuple[str, float, str]] = []
     cfps = population(population_size)
-    for label, bound in (("", np.inf), ("_bounded", 2e-3)):
+    for label, bound in (("", np.inf), ("_bounded", BOUNDED_U)):
         count = max(1, round(reference_seconds / 20.0))
-        ref_sections = random_sections(7, count, duration_s=(15.0, 25.0), u_bound=bound)
+        ref_sections = evaluator_sections(7, count, u_bound=bound)
         ref_steps = sum(s.steps - 1 for s in ref_sections)
         start = time.perf_counter()
         evaluate_reference(ref_sections, SET_A.as_planner_parameters(), SET_A)
         reference = ref_steps / (time.perf_counter() - start)
 
         count = max(1, round(seconds / 20.0))
-        sections = random_sections(8, count, duration_s=(15.0, 25.0), u_bound=bound)
-        evaluator = FastEvaluator.from_sections(sections)
-        evaluator.evaluate_population(cfps[:1], SET_A)  # compile (or load the cache)
+        evaluator = FastEvaluator.from_sections(evaluator_sections(8, count, u_bound=bound))
+        for kernel in ("block", "pair"):  # compile (or load the cache)
+            evaluator.evaluate_population(cfps[:1], SET_A, kernel=kernel)
         _, constrained, passes = evaluator.evaluate_population(cfps, SET_A, return_counts=True)
         steps = cfps.shape[0] * evaluator.total_steps
-        numba.set_num_threads(1)
-        one_core = best_rate(evaluator, cfps, repeats)
-        numba.set_num_threads(threads)
-        all_cores = best_rate(evaluator, cfps, repeats)
+        runs = [("block", 1), ("block", threads), ("pair", 1), ("pair", threads)]
+        rates = median_rates(evaluator, cfps, repeats, runs)
+        one_core, all_cores = rates[("block", 1)], rates[("block", threads)]
         rows += [
             (f"reference_evaluator_steps_per_s{label}", reference, "steps/s"),
             (f"fast_evaluator_steps_per_s_1core{label}", one_core, "steps/s"),
             (f"fast_evaluator_steps_per_s{label}", all_cores, "steps/s"),
             (f"fast_speedup_1core{label}", one_core / reference, "x"),
             (f"fast_speedup{label}", all_cores / reference, "x"),
+            (f"pair_kernel_steps_per_s_1core{label}", rates[("pair", 1)], "steps/s"),
+            (f"pair_kernel_steps_per_s{label}", rates[("pair", threads)], "steps/s"),
+            (f"block_over_pair_kernel{label}", all_cores / rates[("pair", threads)], "x"),
             (f"fast_constrained_step_fraction{label}", float(constrained.sum() / steps), ""),
             (f"fast_riccati_passes_per_step{label}", float(passes.sum() / steps), ""),
         ]
@@ -128,7 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--seconds", type=float, default=300.0, help="simulated seconds per candidate (fast)"
     )
     parser.add_argument("--population", type=int, default=48, help="candidates per evaluation")
-    parser.add_argument("--repeats", type=int, default=3, help="fast runs; the best counts")
+    parser.add_argument("--repeats", type=int, default=7, help="fast runs; the median counts")
     args = parser.parse_args(argv)
     rows = evaluator_figures(args.reference_seconds, args.seconds, args.population, args.repeats)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())

@@ -8,13 +8,17 @@
 - ``tune_paper_size_wall_s``: a paper-size tuning (795 s of training data,
   popsize 15 x 5 parameters, default DE settings),
 - evaluation time of one population (75 candidates) at 1x, 4x and 16x the
-  paper-size training data, and the ratios (linear growth means 4 and 16),
+  paper-size training data (medians of alternating repeats) and the ratios
+  (linear growth means 4 and 16), and at 64x, streamed: the data made and
+  evaluated in pieces of 4x, never held whole,
 - the Dask backend with 1 and 2 local workers (speed-up),
 - the lock-step ROS replay through a planner process with each QP solver
   (``ros_replay_steps_per_s``: OSQP, the planner's default; ``..._riccati``),
   and the ros backend with 1 and 2 planner/sim pairs (replays per second),
-- peak resident memory of this process and of its children.
-Synthetic sections stand in for data (seeded, 40-100 km/h, noisy lanes).
+- peak resident memory of this process and of its children (and of this
+  process right after the tuning, before the larger data sets).
+Synthetic sections stand in for data (seeded, 40-100 km/h, noisy lanes; frozen
+settings: :mod:`lat_sim.bench.bench_data`).
 """
 
 from __future__ import annotations
@@ -26,8 +30,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from lat_sim.bench.bench_data import PAPER_TRAIN_S, paper_size_pieces, paper_size_sections
 from lat_sim.bench.evaluators import evaluator_figures, machine_description, print_rows
-from lat_sim.data.synthetic import random_sections
 
 from lat_tuner.backends.base import InProcessBackend, make_backend
 from lat_tuner.paper_sets import paper_dcfp
@@ -35,22 +39,10 @@ from lat_tuner.search import DESettings
 from lat_tuner.search.problem import BOUNDS, cfp_rows
 from lat_tuner.tune import tune
 
-PAPER_TRAIN_S = 795.0
 ROS_BACKEND_BAG = Path("bags/synthetic_highway")
 POPULATION = 75  # popsize 15 x 5 parameters
-
-
-def paper_size_sections(multiple: int, seed: int = 42) -> list:
-    """``multiple`` x 795 s of 20-60 s synthetic sections."""
-    sections, total, batch = [], 0.0, 0
-    while total < multiple * PAPER_TRAIN_S:
-        for section in random_sections(seed + batch, 8, duration_s=(20.0, 60.0)):
-            if total >= multiple * PAPER_TRAIN_S:
-                break
-            sections.append(section)
-            total += (section.steps - 1) * section.ts
-        batch += 1
-    return sections
+SCALING_REPEATS = 5
+STREAM_MULTIPLE, STREAM_PIECE = 64, 4
 
 
 def _population(seed: int = 0) -> np.ndarray:
@@ -82,24 +74,69 @@ def tune_figures(dcfp_set: str = "A") -> list[tuple[str, float, str]]:
         ("tune_paper_size_wall_s", result.wall_time_s, "s"),
         ("tune_paper_size_generations", float(result.outcome.generations), ""),
         ("tune_paper_size_evaluations", float(result.outcome.evaluations), "candidates"),
-    ]
+        ("tune_paper_size_steps_per_s", result.outcome.evaluations
+         * result.steps_per_candidate / result.wall_time_s, "steps/s"),
+        # The process's peak so far: imports, the evaluator figures and this tuning.
+        ("peak_memory_after_tune_mib", _own_peak_mib(), "MiB"),
+    ]  # fmt: skip
 
 
 def scaling_figures() -> list[tuple[str, float, str]]:
+    """One population at 1x, 4x, 16x (prefixes of one 16x data set, so all three are
+    held; medians of alternating repeats) and at 64x streamed in pieces of 4x."""
     rows = _population()
     dcfp = paper_dcfp("A")
-    out, base = [], None
-    for multiple in (1, 4, 16):
-        backend = InProcessBackend(paper_size_sections(multiple), dcfp)
+    largest = paper_size_sections(16)
+    backends, total = {}, 0.0
+    for section_count, section in enumerate(largest, start=1):
+        total += (section.steps - 1) * section.ts
+        for multiple in (1, 4):
+            if multiple not in backends and total >= multiple * PAPER_TRAIN_S:
+                backends[multiple] = InProcessBackend(largest[:section_count], dcfp)
+    backends[16] = InProcessBackend(largest, dcfp)
+    for backend in backends.values():
         backend.costs(rows[:1])  # compile / load the numba cache
-        seconds = _time_population(backend, rows)
-        steps = POPULATION * backend.steps_per_candidate
-        base = base or seconds
+    seconds: dict[int, list[float]] = {multiple: [] for multiple in backends}
+    for _ in range(SCALING_REPEATS):
+        for multiple, backend in backends.items():
+            start = time.perf_counter()
+            backend.costs(rows)
+            seconds[multiple].append(time.perf_counter() - start)
+    del largest, backends
+    out = []
+    base = float(np.median(seconds[1]))
+    for multiple, times in seconds.items():
+        median = float(np.median(times))
         out += [
-            (f"population_eval_s_{multiple}x", seconds, "s"),
-            (f"population_eval_ratio_{multiple}x", seconds / base, "x of 1x"),
-            (f"population_steps_per_s_{multiple}x", steps / seconds, "steps/s"),
+            (f"population_eval_s_{multiple}x", median, "s"),
+            (f"population_eval_ratio_{multiple}x", median / base, "x of 1x"),
         ]
+    # The stream's ratio is taken against 1x runs interleaved with its pieces (the
+    # load of a shared machine drifts over the stream's tens of seconds).
+    base_backend = InProcessBackend(paper_size_sections(1), dcfp)
+    streamed, steps, started, base_times = 0.0, 0, time.perf_counter(), []
+    for piece in paper_size_pieces(STREAM_MULTIPLE, STREAM_PIECE):
+        backend = InProcessBackend(piece, dcfp)
+        steps += backend.steps_per_candidate
+        start = time.perf_counter()
+        backend.costs(rows)
+        streamed += time.perf_counter() - start
+        del backend, piece
+        start = time.perf_counter()
+        base_backend.costs(rows)
+        base_times.append(time.perf_counter() - start)
+    made = time.perf_counter() - started - streamed - sum(base_times)
+    stream_base = float(np.median(base_times))
+    out += [
+        (f"population_eval_s_{STREAM_MULTIPLE}x_streamed", streamed, "s"),
+        (f"population_eval_ratio_{STREAM_MULTIPLE}x_streamed", streamed / stream_base,
+         "x of 1x (interleaved)"),
+        (f"population_data_s_{STREAM_MULTIPLE}x_streamed", made, "s"),
+        (f"population_steps_per_s_{STREAM_MULTIPLE}x_streamed", POPULATION * steps / streamed,
+         "steps/s"),
+        ("population_steps_per_s_1x", POPULATION * base_backend.steps_per_candidate / base,
+         "steps/s"),
+    ]  # fmt: skip
     return out
 
 
@@ -175,10 +212,16 @@ def ros_backend_figures() -> list[tuple[str, float, str]]:
     return out
 
 
+def _own_peak_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def memory_figures() -> list[tuple[str, float, str]]:
-    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return [("peak_memory_mib", own, "MiB"), ("peak_memory_children_mib", children, "MiB")]
+    return [
+        ("peak_memory_mib", _own_peak_mib(), "MiB"),
+        ("peak_memory_children_mib", children, "MiB"),
+    ]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
