@@ -4,27 +4,39 @@ A tuner evaluates a population of CFPs on the same data: at every closed-loop
 step all candidates' planning problems share the planned speeds (so A_tau,
 B_tau, D_tau of eq. 1) and the estimated references, and differ only in the
 weights and decay (eq. 5-6) and in the initial state. Here the candidates are
-the inner dimension: a block of :data:`BLOCK` candidates (8 float64, one
-AVX-512 register) advances through the horizon together, the model of each
-horizon step is computed once for the block, and every quantity of the
-recursion is a row of :data:`BLOCK` lanes (struct of arrays) in one flat
-buffer (:func:`lane_buffer`). Each inner loop runs over the lanes with no
-branch (an input fixed at a bound is a select), so LLVM vectorises it; it
-needs ``error_model="numpy"`` (Python's error model puts a zero-division
-branch before every ``1 / h``, which keeps the loops scalar). On the
-project's machine (Rocket Lake) LLVM emits 256-bit ``ymm`` code (its default
-preference for that CPU): ``vmulpd``/``vaddpd``/``vdivpd`` on 4 lanes, two
-registers per block; test_structured_qp_block checks the packed instructions.
+the inner dimension: a block of :data:`BLOCK` candidates advances through the
+horizon together, the model of each horizon step is computed once for the
+block, and every quantity of the recursion is a row of :data:`BLOCK` lanes
+(struct of arrays, :func:`lane_buffers`). Each inner loop runs over the lanes
+with no branch (an input fixed at a bound is a select), so LLVM vectorises it.
+
+What it takes, found with LLVM's vectorisation remarks
+(``llvmlite.binding.set_option("", "-pass-remarks-missed=loop-vectorize")``):
+``error_model="numpy"`` (Python's error model puts a zero-division branch
+before every ``1 / h``); 16 lanes, not 8 (a loop of fewer than 16 iterations
+counts as "tiny" and is vectorised only if it needs no run-time alias check,
+and the lane loops need one between their two buffers); and the row layout of
+:func:`lane_buffers`. On the project's machine (Rocket Lake, AVX-512) LLVM
+emits 256-bit ``ymm`` code, its default preference for that CPU:
+``vmulpd``/``vaddpd``/``vsubpd``/``vdivpd`` on 4 lanes, four registers per
+block, in the Riccati recursion (:func:`first_input_block`,
+:func:`riccati_gains_block`) and the roll-out (:func:`roll_out_block`); the
+set updates of the active-set rounds and the scalar fallback stay scalar.
+test_structured_qp_block checks the packed instructions. (512-bit code, with
+``NUMBA_CPU_FEATURES`` set to the host's features plus ``-prefer-256-bit``,
+was about 20 % faster in a micro-benchmark; it is not set here, because it is
+a process-wide setting that changes every compiled function and the cache.)
 
 The arithmetic is that of :mod:`lat_planner.structured_qp`, operation for
 operation and in the same order (no fast-math, so no fused multiply-adds):
-each lane gives the scalar kernel's numbers bit for bit, and the scalar form
-stays the reference. Input bounds stay exact per candidate: the primal-dual
-active-set rounds of :func:`lat_planner.structured_qp.plan_bounded` run for
-the block with a working set per lane (lanes that have settled are
-recomputed with their unchanged set, which reproduces their plan), and a lane
-whose rounds do not settle goes on alone in the scalar primal method
-(:func:`lat_planner.structured_qp.solve_box`), exactly as the scalar kernel.
+each lane gives the scalar kernel's numbers bit for bit here (tests hold
+1e-12), and the scalar form stays the reference. Input bounds stay exact per
+candidate: the primal-dual active-set rounds of
+:func:`lat_planner.structured_qp.plan_bounded` run for the block with a
+working set per lane (lanes that have settled are recomputed with their
+unchanged set, which reproduces their plan), and the few lanes left unsettled
+go on alone in :func:`lat_planner.structured_qp.plan_bounded_from` (the same
+rounds, then the primal method), exactly as the scalar kernel.
 """
 
 from __future__ import annotations
@@ -43,7 +55,7 @@ from lat_planner.structured_qp import (
     step_model,
 )
 
-BLOCK = 16
+BLOCK = 16  # candidates per block (see above why not 8)
 # Unsettled lanes at most that finish their active-set rounds alone (scalar).
 SCALAR_LANES = 4
 

@@ -8,7 +8,9 @@
 - ``evaluation``: what evaluators return (the ``evaluate``/``replay`` JSON);
 - ``evaluators``: ``reference`` (OSQP at every step) and ``fast``;
 - ``fast_evaluator``: the compiled population evaluator (Riccati + exact
-  active set), equal to the reference to 1e-6.
+  active set), equal to the reference to 1e-6, over its kernels:
+  ``block_kernel`` (candidates vectorised in blocks) and ``pair_kernel`` (one
+  candidate and section at a time, the reference form).
 
 Sections come from ``lat_sim.data``; ``lat_sim.ros.sim_node`` runs the same
 loop through a planner node, and lat_tuner's backends call the evaluators.

@@ -12,11 +12,19 @@ the cost J of eq. 11), to rounding, but replaces OSQP by structure:
 * **Closed loop (eq. 10) and J (eq. 11)** are accumulated in the same
   sequential pass: ``x_{k+1} = A(v_sim[k]) x_k + B u*_k + D theta_true[k]``.
 
-Everything runs in one numba kernel over all (candidate, section) pairs of a
-population, spread over the cores with ``prange``. Candidate/section pairs
-whose active-set method does not converge (never seen in tests; it would need
-a degenerate QP) are recomputed by the reference evaluator, so the result
-stays exact.
+Candidates are the inner, vectorised dimension (:mod:`lat_sim.closed_loop.
+block_kernel`, with :mod:`lat_planner.structured_qp_block`): the population is
+cut into blocks of 16 (the last one padded), and each work item, one section
+and one block, advances all 16 lanes through the section together, so the
+section's data are read once per block and the Riccati recursion runs in
+packed SIMD arithmetic. The work items, longest section first, are spread over
+the cores with ``prange``; each writes only its own cells (no reduction across
+threads), so the result does not depend on the schedule. The scalar kernel of
+one (candidate, section) pair (:mod:`lat_sim.closed_loop.pair_kernel`) is kept
+as the reference form (``kernel="pair"``); the two give the same J (bit for bit
+on this compiler, tests hold 1e-12). Pairs whose active-set method does not
+converge (never seen in tests; it would need a degenerate QP) are recomputed by
+the reference evaluator, so the result stays exact.
 
 Accuracy: the plain (covariance-form) Riccati recursion in float64 agrees with
 the reference's QR-based solution of the condensed QP over the tuner's whole
