@@ -153,3 +153,22 @@ def test_diverging_closed_loop_is_reported() -> None:
     assert costs[0, 0] == np.inf
     with pytest.raises(EvaluationError, match="not finite"):
         evaluate_fast([bad], CostFunctionParameters(1e8, 1.0, 1.0, 1.0, 1.0), SET_A)
+
+
+def test_prefix_and_rebuilt_sections_are_the_packed_data() -> None:
+    sections = random_sections(71, 4, duration_s=(6.0, 9.0), u_bound=2e-3)
+    evaluator = FastEvaluator.from_sections(sections)
+    cfps = random_cfps(np.random.default_rng(71), 3)
+    prefix = evaluator.first(2)
+    assert np.shares_memory(prefix.ref_plan, evaluator.ref_plan)
+    np.testing.assert_array_equal(
+        prefix.evaluate_population(cfps, SET_A),
+        FastEvaluator.from_sections(sections[:2]).evaluate_population(cfps, SET_A),
+    )
+    for i, section in enumerate(sections):
+        rebuilt = evaluator.section(i)
+        assert rebuilt.name == section.name
+        for name, array in section.arrays().items():
+            np.testing.assert_array_equal(rebuilt.arrays()[name], array, err_msg=name)
+    with pytest.raises(ValueError, match=r"count must be in 1\.\.4"):
+        evaluator.first(5)

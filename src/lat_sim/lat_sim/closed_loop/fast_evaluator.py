@@ -64,13 +64,16 @@ class FastEvaluator:
 
     Build it once per data set (``FastEvaluator.from_sections``) and call
     :meth:`evaluate_population` for each generation of the tuner: the
-    concatenation of the per-section arrays is not redone.
+    concatenation of the per-section arrays is not redone. Only the packed
+    arrays are kept (the caller may drop its sections: one copy of the data,
+    not two); :meth:`first` gives the evaluator of a prefix of the sections
+    without copying.
     """
 
-    sections: tuple[PreparedSection, ...]
     names: tuple[str, ...]
     steps: NDArray[np.int64]  # (S,) rows M per section
     offsets: NDArray[np.int64]  # (S+1,) start row of each section in the packed arrays
+    t: NDArray[np.float64]  # (T,)
     x_init: NDArray[np.float64]  # (S, 4)
     ts: NDArray[np.float64]  # (S,)
     u_min: NDArray[np.float64]  # (S,)
@@ -98,10 +101,10 @@ class FastEvaluator:
             )
 
         return cls(
-            sections=sections,
             names=tuple(s.name for s in sections),
             steps=steps,
             offsets=np.concatenate(([0], np.cumsum(steps))).astype(np.int64),
+            t=cat("t"),
             x_init=np.array([s.x0 for s in sections], dtype=np.float64).reshape(-1, 4),
             ts=np.array([s.ts for s in sections], dtype=np.float64),
             u_min=np.array([s.u_min for s in sections], dtype=np.float64),
@@ -112,6 +115,46 @@ class FastEvaluator:
             v_sim=cat("v_sim"),
             ref_true=cat("ref_true"),
             by_length=np.argsort(-steps, kind="stable").astype(np.int64),
+        )
+
+    def first(self, count: int) -> FastEvaluator:
+        """The evaluator of the first ``count`` sections: views of these packed arrays."""
+        if not 1 <= count <= len(self.names):
+            raise ValueError(f"count must be in 1..{len(self.names)}, got {count}")
+        rows = int(self.offsets[count])
+        steps = self.steps[:count]
+        return FastEvaluator(
+            names=self.names[:count],
+            steps=steps,
+            offsets=self.offsets[: count + 1],
+            t=self.t[:rows],
+            x_init=self.x_init[:count],
+            ts=self.ts[:count],
+            u_min=self.u_min[:count],
+            u_max=self.u_max[:count],
+            v_plan=self.v_plan[:rows],
+            ref_plan=self.ref_plan[:rows],
+            delta_d=self.delta_d[:rows],
+            v_sim=self.v_sim[:rows],
+            ref_true=self.ref_true[:rows],
+            by_length=np.argsort(-steps, kind="stable").astype(np.int64),
+        )
+
+    def section(self, index: int) -> PreparedSection:
+        """Section ``index`` rebuilt from the packed arrays (for the reference fallback)."""
+        rows = slice(int(self.offsets[index]), int(self.offsets[index + 1]))
+        return PreparedSection(
+            name=self.names[index],
+            t=self.t[rows],
+            v_plan=self.v_plan[rows],
+            ref_plan=self.ref_plan[rows],
+            delta_d=self.delta_d[rows],
+            v_sim=self.v_sim[rows],
+            ref_true=self.ref_true[rows],
+            x0=self.x_init[index],
+            ts=float(self.ts[index]),
+            u_min=float(self.u_min[index]),
+            u_max=float(self.u_max[index]),
         )
 
     @property
@@ -145,7 +188,7 @@ class FastEvaluator:
         else:
             raise ValueError(f"unknown kernel {kernel!r}; choose block or pair")
         for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
-            costs[p, s] = _reference_cost(self.sections[s], cfp_array[p], dcfp)
+            costs[p, s] = _reference_cost(self.section(s), cfp_array[p], dcfp)
         costs[status == NOT_FINITE] = np.inf
         costs[~np.isfinite(costs)] = np.inf
         if return_counts:
@@ -155,7 +198,7 @@ class FastEvaluator:
     def _run_blocks(
         self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-        n_pop, n_sec = cfp_array.shape[0], len(self.sections)
+        n_pop, n_sec = cfp_array.shape[0], len(self.names)
         n_blocks = -(-n_pop // BLOCK)
         # Padding lanes repeat the last candidate (valid numbers); their results are dropped.
         padded = np.empty((n_blocks * BLOCK, 6))
@@ -178,7 +221,7 @@ class FastEvaluator:
     def _run_pairs(
         self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-        n_pop, n_sec = cfp_array.shape[0], len(self.sections)
+        n_pop, n_sec = cfp_array.shape[0], len(self.names)
         costs = np.empty((n_pop, n_sec))
         status = np.zeros((n_pop, n_sec), dtype=np.int64)
         counts = np.zeros((n_pop, n_sec, 2), dtype=np.int64)

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from lat_sim.bench.bench_data import PAPER_TRAIN_S, paper_size_pieces, paper_size_sections
 from lat_sim.bench.evaluators import evaluator_figures, machine_description, print_rows
+from lat_sim.closed_loop.fast_evaluator import FastEvaluator
 
 from lat_tuner.backends.base import InProcessBackend, make_backend
 from lat_tuner.paper_sets import paper_dcfp
@@ -87,22 +88,23 @@ def scaling_figures() -> list[tuple[str, float, str]]:
     rows = _population()
     dcfp = paper_dcfp("A")
     largest = paper_size_sections(16)
-    backends, total = {}, 0.0
-    for section_count, section in enumerate(largest, start=1):
-        total += (section.steps - 1) * section.ts
-        for multiple in (1, 4):
-            if multiple not in backends and total >= multiple * PAPER_TRAIN_S:
-                backends[multiple] = InProcessBackend(largest[:section_count], dcfp)
-    backends[16] = InProcessBackend(largest, dcfp)
-    for backend in backends.values():
-        backend.costs(rows[:1])  # compile / load the numba cache
-    seconds: dict[int, list[float]] = {multiple: [] for multiple in backends}
+    whole = FastEvaluator.from_sections(largest)
+    durations = np.cumsum([(s.steps - 1) * s.ts for s in largest])
+    del largest  # the evaluator keeps the packed data only; 1x and 4x are views of it
+    evaluators = {
+        multiple: whole.first(int(np.searchsorted(durations, multiple * PAPER_TRAIN_S)) + 1)
+        for multiple in (1, 4)
+    }
+    evaluators[16] = whole
+    for evaluator in evaluators.values():
+        evaluator.evaluate_population(rows[:1], dcfp)  # compile / load the numba cache
+    seconds: dict[int, list[float]] = {multiple: [] for multiple in evaluators}
     for _ in range(SCALING_REPEATS):
-        for multiple, backend in backends.items():
+        for multiple, evaluator in evaluators.items():
             start = time.perf_counter()
-            backend.costs(rows)
+            evaluator.evaluate_population(rows, dcfp)
             seconds[multiple].append(time.perf_counter() - start)
-    del largest, backends
+    del whole, evaluators
     out = []
     base = float(np.median(seconds[1]))
     for multiple, times in seconds.items():
