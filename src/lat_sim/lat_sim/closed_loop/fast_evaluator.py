@@ -12,11 +12,19 @@ the cost J of eq. 11), to rounding, but replaces OSQP by structure:
 * **Closed loop (eq. 10) and J (eq. 11)** are accumulated in the same
   sequential pass: ``x_{k+1} = A(v_sim[k]) x_k + B u*_k + D theta_true[k]``.
 
-Everything runs in one numba kernel over all (candidate, section) pairs of a
-population, spread over the cores with ``prange``. Candidate/section pairs
-whose active-set method does not converge (never seen in tests; it would need
-a degenerate QP) are recomputed by the reference evaluator, so the result
-stays exact.
+Candidates are the inner, vectorised dimension (:mod:`lat_sim.closed_loop.
+block_kernel`, with :mod:`lat_planner.structured_qp_block`): the population is
+cut into blocks of 16 (the last one padded), and each work item, one section
+and one block, advances all 16 lanes through the section together, so the
+section's data are read once per block and the Riccati recursion runs in
+packed SIMD arithmetic. The work items, longest section first, are spread over
+the cores with ``prange``; each writes only its own cells (no reduction across
+threads), so the result does not depend on the schedule. The scalar kernel of
+one (candidate, section) pair (:mod:`lat_sim.closed_loop.pair_kernel`) is kept
+as the reference form (``kernel="pair"``); the two give the same J (bit for bit
+on this compiler, tests hold 1e-12). Pairs whose active-set method does not
+converge (never seen in tests; it would need a degenerate QP) are recomputed by
+the reference evaluator, so the result stays exact.
 
 Accuracy: the plain (covariance-form) Riccati recursion in float64 agrees with
 the reference's QR-based solution of the condensed QP over the tuner's whole
@@ -35,120 +43,19 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from lat_planner.structured_qp import plan_bounded, riccati_gains, step_model
+from lat_planner.structured_qp_block import BLOCK
 from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
-from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
+from lat_sim.closed_loop.block_kernel import population_kernel_blocks
 from lat_sim.closed_loop.evaluation import Evaluation, SectionCost
+from lat_sim.closed_loop.pair_kernel import (
+    ACTIVE_SET_FAILED,
+    NOT_FINITE,
+    population_kernel_pairs,
+)
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.errors import EvaluationError
-
-# Status of a (candidate, section) pair after the kernel.
-_OK = 0
-_ACTIVE_SET_FAILED = 1  # recomputed by the reference evaluator
-_NOT_FINITE = 2  # the closed loop diverged: cost is +inf
-
-
-@njit(cache=True)
-def _simulate_pair(  # type: ignore[no-untyped-def]
-    cfp, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true, counts
-):
-    """J of one candidate on one section (eq. 10-11); returns (J, status).
-
-    ``counts[0]`` receives the number of steps whose plan has an active
-    bound, ``counts[1]`` the number of Riccati passes.
-    """
-    n = v_plan.shape[1]
-    w0, w1, w2, w3, r, beta = cfp[0], cfp[1], cfp[2], cfp[3], cfp[4], cfp[5]
-    q0, q1, q2, q3, qr = dq[0], dq[1], dq[2], dq[3], dq[4]
-    bounded = lo > -np.inf or hi < np.inf
-    gains = np.empty((n, 10))
-    fixed = np.zeros(n, dtype=np.int8)
-    u_fixed = np.zeros(n)
-    u = np.empty(n)
-    work = np.empty((3, n))
-    xk = np.empty(4)
-    x0, x1, x2, x3 = x_init[0], x_init[1], x_init[2], x_init[3]
-    cost = 0.0
-    constrained = 0
-    passes = 0
-    status = _OK
-    for k in range(start, stop):
-        # Stage cost of row k against the true centreline (eq. 11).
-        e1 = x1 - ref_true[k, 0]
-        e2 = x2 - ref_true[k, 1]
-        e3 = x3 - ref_true[k, 2]
-        cost += q0 * x0 * x0 + q1 * e1 * e1 + q2 * e2 * e2 + q3 * e3 * e3
-        if k == stop - 1:
-            break  # the last row has a state but no input
-        if not (math.isfinite(cost) and math.isfinite(x0 + x1 + x2 + x3)):
-            status = _NOT_FINITE
-            break
-        v_row = v_plan[k]
-        ref_row = ref_plan[k]
-        # Reference switch (eq. 8): plan from the state relative to the estimate.
-        xk[0] = x0 + delta_d[k]
-        xk[1] = x1
-        xk[2] = x2
-        xk[3] = x3
-        if bounded:
-            its = plan_bounded(
-                v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, xk, u, fixed,
-                u_fixed, gains, work,
-            )  # fmt: skip
-            if its < 0:
-                status = _ACTIVE_SET_FAILED
-                break
-            passes += its
-            # The reference clips the solver's plan to the box (mpc.plan_step).
-            u0 = min(max(u[0], lo), hi)
-            active = fixed[0] != 0
-            # Warm start of the next step: this active set, one step on.
-            for tau in range(n - 1):
-                fixed[tau] = fixed[tau + 1]
-                u_fixed[tau] = u_fixed[tau + 1]
-                active = active or fixed[tau] != 0
-            fixed[n - 1] = 0
-            if active:
-                constrained += 1
-        else:
-            riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, fixed, u_fixed, gains)
-            passes += 1
-            g = gains[0]
-            u0 = g[4] - (g[0] * xk[0] + g[1] * x1 + g[2] * x2 + g[3] * x3)
-        cost += qr * u0 * u0
-        # Simulation step along the true centreline (eq. 10).
-        a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, D0 = step_model(v_sim[k], ts)
-        y0 = x0 + a01 * x1 + a02 * x2 + a03 * x3 + B0 * u0 + D0 * ref_true[k, 0]
-        y1 = x1 + a12 * x2 + a13 * x3 + B1 * u0
-        y2 = x2 + a23 * x3 + B2 * u0
-        y3 = x3 + B3 * u0
-        x0, x1, x2, x3 = y0, y1, y2, y3
-    counts[0] = constrained
-    counts[1] = passes
-    if status == _OK and not math.isfinite(cost):
-        status = _NOT_FINITE
-    return cost, status
-
-
-@njit(cache=True, parallel=True)
-def _population_kernel(  # type: ignore[no-untyped-def]
-    cfps, dq, order, offsets, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true,
-    costs, status, counts,
-):  # fmt: skip
-    """All (candidate, section) pairs in ``order`` (longest first), in parallel."""
-    n_sections = offsets.shape[0] - 1
-    for i in prange(order.shape[0]):
-        pair = order[i]
-        p = pair // n_sections
-        s = pair % n_sections
-        cost, st = _simulate_pair(
-            cfps[p], dq, offsets[s], offsets[s + 1], x_init[s], ts[s], lo[s], hi[s],
-            v_plan, ref_plan, delta_d, v_sim, ref_true, counts[p, s],
-        )  # fmt: skip
-        costs[p, s] = cost
-        status[p, s] = st
 
 
 @dataclass(frozen=True)
@@ -157,13 +64,16 @@ class FastEvaluator:
 
     Build it once per data set (``FastEvaluator.from_sections``) and call
     :meth:`evaluate_population` for each generation of the tuner: the
-    concatenation of the per-section arrays is not redone.
+    concatenation of the per-section arrays is not redone. Only the packed
+    arrays are kept (the caller may drop its sections: one copy of the data,
+    not two); :meth:`first` gives the evaluator of a prefix of the sections
+    without copying.
     """
 
-    sections: tuple[PreparedSection, ...]
     names: tuple[str, ...]
     steps: NDArray[np.int64]  # (S,) rows M per section
     offsets: NDArray[np.int64]  # (S+1,) start row of each section in the packed arrays
+    t: NDArray[np.float64]  # (T,)
     x_init: NDArray[np.float64]  # (S, 4)
     ts: NDArray[np.float64]  # (S,)
     u_min: NDArray[np.float64]  # (S,)
@@ -191,10 +101,10 @@ class FastEvaluator:
             )
 
         return cls(
-            sections=sections,
             names=tuple(s.name for s in sections),
             steps=steps,
             offsets=np.concatenate(([0], np.cumsum(steps))).astype(np.int64),
+            t=cat("t"),
             x_init=np.array([s.x0 for s in sections], dtype=np.float64).reshape(-1, 4),
             ts=np.array([s.ts for s in sections], dtype=np.float64),
             u_min=np.array([s.u_min for s in sections], dtype=np.float64),
@@ -205,6 +115,46 @@ class FastEvaluator:
             v_sim=cat("v_sim"),
             ref_true=cat("ref_true"),
             by_length=np.argsort(-steps, kind="stable").astype(np.int64),
+        )
+
+    def first(self, count: int) -> FastEvaluator:
+        """The evaluator of the first ``count`` sections: views of these packed arrays."""
+        if not 1 <= count <= len(self.names):
+            raise ValueError(f"count must be in 1..{len(self.names)}, got {count}")
+        rows = int(self.offsets[count])
+        steps = self.steps[:count]
+        return FastEvaluator(
+            names=self.names[:count],
+            steps=steps,
+            offsets=self.offsets[: count + 1],
+            t=self.t[:rows],
+            x_init=self.x_init[:count],
+            ts=self.ts[:count],
+            u_min=self.u_min[:count],
+            u_max=self.u_max[:count],
+            v_plan=self.v_plan[:rows],
+            ref_plan=self.ref_plan[:rows],
+            delta_d=self.delta_d[:rows],
+            v_sim=self.v_sim[:rows],
+            ref_true=self.ref_true[:rows],
+            by_length=np.argsort(-steps, kind="stable").astype(np.int64),
+        )
+
+    def section(self, index: int) -> PreparedSection:
+        """Section ``index`` rebuilt from the packed arrays (for the reference fallback)."""
+        rows = slice(int(self.offsets[index]), int(self.offsets[index + 1]))
+        return PreparedSection(
+            name=self.names[index],
+            t=self.t[rows],
+            v_plan=self.v_plan[rows],
+            ref_plan=self.ref_plan[rows],
+            delta_d=self.delta_d[rows],
+            v_sim=self.v_sim[rows],
+            ref_true=self.ref_true[rows],
+            x0=self.x_init[index],
+            ts=float(self.ts[index]),
+            u_min=float(self.u_min[index]),
+            u_max=float(self.u_max[index]),
         )
 
     @property
@@ -218,35 +168,72 @@ class FastEvaluator:
         dcfp: DesiredCostFunctionParameters | Sequence[float],
         *,
         return_counts: bool = False,
+        kernel: str = "block",
     ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         """Per-section J (eq. 11) of each candidate, shape (P, S).
 
         ``cfps`` is (P, 6): ``(w_d, w_theta, w_kappa, w_kappa_dot, w_kappa_ddot,
         beta)`` per row. A diverged closed loop gives ``+inf``. With
         ``return_counts`` also, per (P, S), the number of steps whose plan has an
-        active bound and the number of Riccati passes the kernel made.
+        active bound and the number of Riccati passes (as the scalar kernel counts
+        them). ``kernel``: ``"block"`` (vectorised across candidates, the default)
+        or ``"pair"`` (the scalar reference form, one candidate at a time).
         """
         cfp_array = _check_cfps(cfps)
         dq = _dcfp_array(dcfp)
-        n_pop, n_sec = cfp_array.shape[0], len(self.sections)
+        if kernel == "block":
+            costs, status, counts = self._run_blocks(cfp_array, dq)
+        elif kernel == "pair":
+            costs, status, counts = self._run_pairs(cfp_array, dq)
+        else:
+            raise ValueError(f"unknown kernel {kernel!r}; choose block or pair")
+        for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
+            costs[p, s] = _reference_cost(self.section(s), cfp_array[p], dcfp)
+        costs[status == NOT_FINITE] = np.inf
+        costs[~np.isfinite(costs)] = np.inf
+        if return_counts:
+            return costs, counts[:, :, 0], counts[:, :, 1]
+        return costs
+
+    def _run_blocks(
+        self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        n_pop, n_sec = cfp_array.shape[0], len(self.names)
+        n_blocks = -(-n_pop // BLOCK)
+        # Padding lanes repeat the last candidate (valid numbers); their results are dropped.
+        padded = np.empty((n_blocks * BLOCK, 6))
+        padded[:n_pop] = cfp_array
+        padded[n_pop:] = cfp_array[-1]
+        # Work items: longest section first, then its blocks.
+        item_section = np.repeat(self.by_length, n_blocks)
+        item_block = np.tile(np.arange(n_blocks, dtype=np.int64), n_sec)
+        costs = np.empty((n_blocks * BLOCK, n_sec))
+        status = np.zeros((n_blocks * BLOCK, n_sec), dtype=np.int64)
+        counts = np.zeros((n_blocks * BLOCK, n_sec, 2), dtype=np.int64)
+        with numba.parallel_chunksize(1):
+            population_kernel_blocks(
+                padded, dq, item_section, item_block, self.offsets, self.x_init, self.ts,
+                self.u_min, self.u_max, self.v_plan, self.ref_plan, self.delta_d, self.v_sim,
+                self.ref_true, costs, status, counts,
+            )  # fmt: skip
+        return costs[:n_pop], status[:n_pop], counts[:n_pop]
+
+    def _run_pairs(
+        self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        n_pop, n_sec = cfp_array.shape[0], len(self.names)
         costs = np.empty((n_pop, n_sec))
         status = np.zeros((n_pop, n_sec), dtype=np.int64)
         counts = np.zeros((n_pop, n_sec, 2), dtype=np.int64)
         # Pairs ordered longest section first, so the threads finish together.
         order = (np.arange(n_pop)[None, :] * n_sec + self.by_length[:, None]).ravel()
         with numba.parallel_chunksize(1):
-            _population_kernel(
+            population_kernel_pairs(
                 cfp_array, dq, order, self.offsets, self.x_init, self.ts, self.u_min,
                 self.u_max, self.v_plan, self.ref_plan, self.delta_d, self.v_sim,
                 self.ref_true, costs, status, counts,
             )  # fmt: skip
-        for p, s in zip(*np.nonzero(status == _ACTIVE_SET_FAILED), strict=True):
-            costs[p, s] = _reference_cost(self.sections[s], cfp_array[p], dcfp)
-        costs[status == _NOT_FINITE] = np.inf
-        costs[~np.isfinite(costs)] = np.inf
-        if return_counts:
-            return costs, counts[:, :, 0], counts[:, :, 1]
-        return costs
+        return costs, status, counts
 
     def evaluate(
         self,
