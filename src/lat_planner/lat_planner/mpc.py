@@ -17,7 +17,7 @@ from lat_planner.errors import QPSolveError
 from lat_planner.qp import PlanningProblem, condense, planned_states
 from lat_planner.qp_solver import SOLVED, OsqpSolver, QPSolver
 from lat_planner.structured_qp import rollout_states, solve_plan
-from lat_planner.weights import CostFunctionParameters
+from lat_planner.weights import PlannerWeights, SpeedScheduledCFP
 
 
 class Plan(NamedTuple):
@@ -32,7 +32,7 @@ class Plan(NamedTuple):
 
 def plan_step(
     problem: PlanningProblem,
-    cfp: CostFunctionParameters,
+    cfp: PlannerWeights,
     solver: QPSolver | None = None,
     step: int | None = None,
 ) -> Plan:
@@ -60,7 +60,7 @@ def plan_step(
 
 
 def plan_step_structured(
-    problem: PlanningProblem, cfp: CostFunctionParameters, step: int | None = None
+    problem: PlanningProblem, cfp: PlannerWeights, step: int | None = None
 ) -> Plan:
     """Eq. 3 for one step by :mod:`lat_planner.structured_qp` (Riccati recursion with an
     exact active set): the same plan as :func:`plan_step` with OSQP (tests hold 1e-9),
@@ -70,15 +70,22 @@ def plan_step_structured(
             "invalid bounds", step, f"u_min={problem.u_min!r} must be < u_max={problem.u_max!r}"
         )
     start = time.perf_counter()
+    state_weights = None
+    if isinstance(cfp, SpeedScheduledCFP):
+        speeds = problem.speeds_mps
+        state_weights = cfp.state_weights_at(np.append(speeds, speeds[-1]))
     inputs, passes = solve_plan(
         problem.speeds_mps,
         problem.reference,
         problem.initial_state,
         problem.sample_time_s,
-        cfp.as_tuple()[:5],
+        (1.0, 1.0, 1.0, 1.0, cfp.w_curvature_accel)
+        if state_weights is not None
+        else cfp.as_tuple()[:5],
         cfp.decay,
         problem.u_min,
         problem.u_max,
+        state_weights,
     )
     if passes < 0 or not np.all(np.isfinite(inputs)):
         raise QPSolveError("active set did not converge" if passes < 0 else "not finite", step)

@@ -39,6 +39,8 @@ _BOX_TOL = 1e-12
 _MULT_TOL = 1e-10
 # Primal-dual active-set rounds before the primal method takes over.
 _PDAS_ITERATIONS = 5
+# ``wq`` of constant weights (no rows): the kernels then read w0..w3.
+NO_SCHEDULE = np.empty((0, 4))
 
 
 @njit(cache=True, inline="always")
@@ -61,17 +63,22 @@ def step_model(v: float, ts: float):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def riccati_gains(  # type: ignore[no-untyped-def]
-    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, fixed, u_fixed, gains
+    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
 ):
     """Backward Riccati recursion of one planning step (eq. 3 as LQ tracking).
 
     ``v_row`` (N,) planned speeds, ``ref_row`` (N+1, 3) estimated
-    ``[theta, kappa, kappa_dot]``; ``fixed[tau]`` nonzero fixes input tau at
+    ``[theta, kappa, kappa_dot]``; the state weights are ``w0..w3`` at every tau, or,
+    if ``wq`` has rows (N+1, 4), ``wq[tau]`` at tau (a speed schedule; the decay
+    beta^tau applies on top, as to constant weights); ``fixed[tau]`` nonzero fixes input tau at
     ``u_fixed[tau]`` (an active bound). Writes per tau into ``gains`` (N, 10):
     ``K`` (4), ``f`` (u = f - K x), ``b = beta P_{tau+1} B`` (4) and
     ``beta B' s_{tau+1}`` -- the last five give the input gradient.
     """
     n = v_row.shape[0]
+    scheduled = wq.shape[0] > 0
+    if scheduled:
+        w0, w1, w2, w3 = wq[n, 0], wq[n, 1], wq[n, 2], wq[n, 3]
     # Terminal value: ||x - x_des_N||^2_W, x_des = [0, theta, kappa, kappa_dot] (eq. 4).
     p00, p01, p02, p03 = w0, 0.0, 0.0, 0.0
     p11, p12, p13 = w1, 0.0, 0.0
@@ -166,6 +173,8 @@ def riccati_gains(  # type: ignore[no-untyped-def]
         c31 = a03 * t01 + a13 * t11 + a23 * t12 + t13
         c32 = a03 * t02 + a13 * t12 + a23 * t22 + t23
         c33 = a03 * t03 + a13 * t13 + a23 * t23 + t33
+        if scheduled:  # the stage weights of step tau
+            w0, w1, w2, w3 = wq[tau, 0], wq[tau, 1], wq[tau, 2], wq[tau, 3]
         p00 = w0 + t00
         p01 = c10
         p02 = c20
@@ -212,7 +221,7 @@ def roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, grad_scale):  # ty
 
 @njit(cache=True)
 def solve_box(  # type: ignore[no-untyped-def]
-    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, x0, u, fixed, u_fixed, gains, work
+    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work
 ):
     """Exact box-constrained plan (eq. 3 with bounds) by a primal active-set method.
 
@@ -245,7 +254,7 @@ def solve_box(  # type: ignore[no-untyped-def]
             u[tau] = hi
             u_fixed[tau] = hi
     for it in range(4 * n + 10):
-        riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, fixed, u_fixed, gains)
+        riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains)
         roll_out(v_row, ref_row, ts, r, beta, gains, x0, ueq, grad, scale)
         # Ratio test along u -> ueq for the free inputs.
         alpha = 1.0
@@ -293,7 +302,7 @@ def solve_box(  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def plan_bounded(  # type: ignore[no-untyped-def]
-    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, x0, u, fixed, u_fixed, gains, work
+    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work
 ):
     """Exact box-constrained plan (eq. 3) from a guessed active set ``fixed``.
 
@@ -309,15 +318,15 @@ def plan_bounded(  # type: ignore[no-untyped-def]
     ``fixed`` its active set.
     """
     return plan_bounded_from(
-        0, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, x0, u, fixed, u_fixed, gains,
-        work,
+        0, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed,
+        gains, work,
     )  # fmt: skip
 
 
 @njit(cache=True)
 def plan_bounded_from(  # type: ignore[no-untyped-def]
-    first_round, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, x0, u, fixed, u_fixed,
-    gains, work,
+    first_round, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed,
+    u_fixed, gains, work,
 ):  # fmt: skip
     """:func:`plan_bounded` from its round ``first_round`` on, for a caller that made
     the rounds before itself with the same arithmetic (the vectorised block kernel,
@@ -332,7 +341,7 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
     span = hi - lo if math.isfinite(hi - lo) else 1.0
     tol = _BOX_TOL * span
     for it in range(first_round, _PDAS_ITERATIONS):
-        riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, fixed, u_fixed, gains)
+        riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains)
         roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
         last = it == _PDAS_ITERATIONS - 1
         changed = False
@@ -360,7 +369,24 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
     # Not settled (primal-dual active sets can cycle on these non-M-matrix
     # Hessians, e.g. bang-bang plans): the primal method goes on from here.
     its = solve_box(
-        v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, x0, u, fixed, u_fixed, gains, work
+        v_row,
+        ref_row,
+        ts,
+        w0,
+        w1,
+        w2,
+        w3,
+        r,
+        beta,
+        wq,
+        lo,
+        hi,
+        x0,
+        u,
+        fixed,
+        u_fixed,
+        gains,
+        work,
     )
     return -1 if its < 0 else _PDAS_ITERATIONS + its
 
@@ -374,10 +400,13 @@ def solve_plan(
     decay: float,
     u_min: float,
     u_max: float,
+    state_weights: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], int]:
     """The exact plan ``u_hat*`` (N,) of one planning problem (eq. 3) and the number of
     Riccati passes it took (-1: the active-set method did not converge; the plan is then
-    not valid). Arguments as :class:`lat_planner.qp.PlanningProblem` holds them."""
+    not valid). Arguments as :class:`lat_planner.qp.PlanningProblem` holds them;
+    ``state_weights`` (N+1, 4), if given, are the state weights of each tau before the
+    decay (a speed schedule), in place of ``weights[:4]``."""
     v_row = np.ascontiguousarray(speeds_mps, dtype=np.float64)
     ref_row = np.ascontiguousarray(reference, dtype=np.float64)
     x0 = np.ascontiguousarray(initial_state, dtype=np.float64)
@@ -388,13 +417,16 @@ def solve_plan(
             f"{ref_row.shape} and {x0.shape}"
         )
     w0, w1, w2, w3, r = (float(w) for w in weights)
+    wq = NO_SCHEDULE if state_weights is None else np.ascontiguousarray(state_weights, np.float64)
+    if wq.shape[0] and wq.shape != (n + 1, 4):
+        raise ValueError(f"state_weights must be ({n + 1}, 4) for {n} speeds, got {wq.shape}")
     u = np.zeros(n)
     fixed = np.zeros(n, dtype=np.int8)
     u_fixed = np.zeros(n)
     gains = np.empty((n, 10))
     work = np.empty((3, n))
     passes = plan_bounded(
-        v_row, ref_row, float(sample_time_s), w0, w1, w2, w3, r, float(decay),
+        v_row, ref_row, float(sample_time_s), w0, w1, w2, w3, r, float(decay), wq,
         float(u_min), float(u_max), x0, u, fixed, u_fixed, gains, work,
     )  # fmt: skip
     return np.clip(u, u_min, u_max), int(passes)

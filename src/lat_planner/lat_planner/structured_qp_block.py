@@ -108,7 +108,8 @@ def lane_buffers(
 @njit(**_KERNEL)
 def bounded_scratch(horizon_steps: int):  # type: ignore[no-untyped-def]
     """Work arrays of :func:`plan_bounded_block`: per-lane flags, and one lane's plan,
-    working set, gains and state for the scalar rounds."""
+    working set, gains and state for the scalar rounds (and the empty ``wq`` that
+    tells them the weights are constant)."""
     n = horizon_steps
     return (
         np.zeros(BLOCK, dtype=np.int64),
@@ -118,6 +119,7 @@ def bounded_scratch(horizon_steps: int):  # type: ignore[no-untyped-def]
         np.zeros((n, 10)),
         np.zeros((3, n)),
         np.zeros(4),
+        np.empty((0, 4)),
     )
 
 
@@ -473,7 +475,7 @@ def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, pas
     n = v_row.shape[0]
     span = hi - lo if math.isfinite(hi - lo) else 1.0
     tol = _BOX_TOL * span
-    changed, u, fixed, u_fixed, gains, work, x = scratch
+    changed, u, fixed, u_fixed, gains, work, x, no_schedule = scratch
     left = 0
     for j in range(L):
         if pending[j] != 0:
@@ -505,8 +507,8 @@ def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, pas
                 x[q] = buf[(X0 + q) * L + j]
             passes[j] = plan_bounded_from(
                 rounds, v_row, ref_row, ts, buf[W0 * L + j], buf[W1 * L + j],
-                buf[W2 * L + j], buf[W3 * L + j], buf[R * L + j], buf[BETA * L + j], lo, hi,
-                x, u, fixed, u_fixed, gains, work,
+                buf[W2 * L + j], buf[W3 * L + j], buf[R * L + j], buf[BETA * L + j],
+                no_schedule, lo, hi, x, u, fixed, u_fixed, gains, work,
             )  # fmt: skip
             for tau in range(n):
                 gt = taus[rows[tau]]

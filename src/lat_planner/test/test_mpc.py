@@ -143,3 +143,17 @@ def test_a_speed_scheduled_plan_is_the_least_squares_plan_of_its_per_step_weight
         want = np.linalg.lstsq(root * scale[:, None], target * scale, rcond=None)[0]
         got = plan_step(problem, cfp).inputs
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-6 * np.max(np.abs(want)))
+
+
+def test_the_structured_solver_plans_a_schedule_as_osqp(rng: np.random.Generator) -> None:
+    from lat_planner.mpc import plan_step_structured
+    from lat_planner.weights import SpeedScheduledCFP
+
+    for bound in (np.inf, 2e-3):
+        for _ in range(5):
+            problem = random_problem(rng, bound=bound)
+            weights = [tuple(w * rng.uniform(0.1, 10.0, 3)) for w in SET_A[:4]]
+            cfp = SpeedScheduledCFP((12.0, 18.0, 24.0), *weights, SET_A[4], decay=0.9)
+            want = plan_step(problem, cfp).inputs
+            got = plan_step_structured(problem, cfp).inputs
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))

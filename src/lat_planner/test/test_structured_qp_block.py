@@ -14,7 +14,7 @@ import re
 import lat_planner.structured_qp_block as sqb
 import numpy as np
 import pytest
-from lat_planner.structured_qp import plan_bounded, riccati_gains
+from lat_planner.structured_qp import NO_SCHEDULE, plan_bounded, riccati_gains
 from numba import njit
 
 from .conftest import random_problem
@@ -49,8 +49,9 @@ def scalar_plan(problem, cfp: np.ndarray, x0: np.ndarray, fixed=None):  # type: 
     fixed = np.zeros(n, dtype=np.int8) if fixed is None else fixed.astype(np.int8)
     u_fixed = np.where(fixed < 0, problem.u_min, problem.u_max).astype(np.float64)
     passes = plan_bounded(
-        problem.speeds_mps, problem.reference, problem.sample_time_s, *cfp, problem.u_min,
-        problem.u_max, x0, u, fixed, u_fixed, np.empty((n, 10)), np.empty((3, n)),
+        problem.speeds_mps, problem.reference, problem.sample_time_s, *cfp, NO_SCHEDULE,
+        problem.u_min, problem.u_max, x0, u, fixed, u_fixed, np.empty((n, 10)),
+        np.empty((3, n)),
     )  # fmt: skip
     return u, fixed, passes
 
@@ -72,7 +73,7 @@ def test_first_input_equals_the_scalar_riccati_gains(rng: np.random.Generator) -
         for j in range(L):
             riccati_gains(
                 problem.speeds_mps, problem.reference, problem.sample_time_s, *cfps[j],
-                np.zeros(n, dtype=np.int8), np.zeros(n), gains,
+                NO_SCHEDULE, np.zeros(n, dtype=np.int8), np.zeros(n), gains,
             )  # fmt: skip
             expected = gains[0, 4] - gains[0, :4] @ states[j]
             got = buf[sqb.U_FIRST * L + j]

@@ -105,8 +105,6 @@ PATH_TOPIC = "~/path"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 STARTUP_PARAMETERS = ("qp_solver", "publish_path", "wait_for_accel", "max_lane_age")
 BOUNDS = ("u_min", "u_max")
-# Whether plan_step_structured (qp_solver riccati) takes a SpeedScheduledCFP.
-STRUCTURED_TAKES_SCHEDULES = False
 # The EventsExecutor spins in slices this long, checking for shutdown in between.
 SPIN_SLICE_S = 0.2
 
@@ -237,7 +235,6 @@ class PlannerNode(Node):
                 f"qp_solver must be one of {', '.join(SOLVERS)}, got {solver_name!r}"
             )
         self._structured = solver_name == "riccati"
-        self._check_solver_takes(parameters)
         self._solver = None if self._structured else make_solver(solver_name)
         self._publish_path = bool(self.get_parameter("publish_path").value)
         self._wait_for_accel = bool(self.get_parameter("wait_for_accel").value)
@@ -280,13 +277,6 @@ class PlannerNode(Node):
 
     # -- parameters ------------------------------------------------------------
 
-    def _check_solver_takes(self, parameters: PlannerParameters) -> None:
-        if self._structured and parameters.scheduled and not STRUCTURED_TAKES_SCHEDULES:
-            raise ParameterError(
-                "qp_solver riccati plans with constant weights only: speed-scheduled weights "
-                "(a weight with one value per speed_breakpoints value) need osqp or active_set"
-            )
-
     @staticmethod
     def _finite_bounds(parameters: list[Parameter]) -> list[Parameter]:
         out = []
@@ -315,7 +305,6 @@ class PlannerNode(Node):
         try:
             candidate = self._active[0].with_changes(changes)
             cfp = candidate.cost_function_parameters()
-            self._check_solver_takes(candidate)
         except ParameterError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._active = (candidate, cfp)  # one assignment: the next cycle sees all or nothing

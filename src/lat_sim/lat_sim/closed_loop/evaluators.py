@@ -11,7 +11,7 @@ import time
 from collections.abc import Sequence
 
 from lat_planner.qp_solver import OsqpSolver
-from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
+from lat_planner.weights import DesiredCostFunctionParameters, PlannerWeights
 
 from lat_sim.closed_loop.evaluation import Evaluation, section_cost, total
 from lat_sim.closed_loop.section import PreparedSection
@@ -22,7 +22,7 @@ EVALUATORS = ("reference", "fast")
 
 def evaluate_reference(
     sections: Sequence[PreparedSection],
-    cfp: CostFunctionParameters,
+    cfp: PlannerWeights,
     dcfp: DesiredCostFunctionParameters,
 ) -> Evaluation:
     """J of ``cfp`` summed over ``sections`` with OSQP at every planning step."""
@@ -37,7 +37,7 @@ def evaluate_reference(
 
 def evaluate(
     sections: Sequence[PreparedSection],
-    cfp: CostFunctionParameters,
+    cfp: PlannerWeights,
     dcfp: DesiredCostFunctionParameters,
     evaluator: str = "reference",
 ) -> Evaluation:

@@ -44,7 +44,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from lat_planner.structured_qp_block import BLOCK
-from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
+from lat_planner.weights import (
+    CostFunctionParameters,
+    DesiredCostFunctionParameters,
+    SpeedScheduledCFP,
+)
 from numpy.typing import ArrayLike, NDArray
 
 from lat_sim.closed_loop.block_kernel import population_kernel_blocks
@@ -56,6 +60,8 @@ from lat_sim.closed_loop.pair_kernel import (
 )
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.errors import EvaluationError
+
+_NO_BREAKPOINTS = np.empty(0)
 
 
 @dataclass(frozen=True)
@@ -169,6 +175,7 @@ class FastEvaluator:
         *,
         return_counts: bool = False,
         kernel: str = "block",
+        speed_breakpoints: Sequence[float] | None = None,
     ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         """Per-section J (eq. 11) of each candidate, shape (P, S).
 
@@ -178,7 +185,15 @@ class FastEvaluator:
         active bound and the number of Riccati passes (as the scalar kernel counts
         them). ``kernel``: ``"block"`` (vectorised across candidates, the default)
         or ``"pair"`` (the scalar reference form, one candidate at a time).
+
+        With ``speed_breakpoints`` (K >= 2, m/s) the candidates are speed schedules
+        (:class:`lat_planner.weights.SpeedScheduledCFP`), rows of 4 K + 2: ``w_d`` at
+        each breakpoint, then ``w_theta``, ``w_kappa``, ``w_kappa_dot`` likewise, then
+        ``w_kappa_ddot, beta``; they run in the pair kernel (the block kernel's lanes
+        share constant weights per tau).
         """
+        if speed_breakpoints is not None:
+            return self._evaluate_schedules(cfps, dcfp, speed_breakpoints, return_counts)
         cfp_array = _check_cfps(cfps)
         dq = _dcfp_array(dcfp)
         if kernel == "block":
@@ -189,6 +204,32 @@ class FastEvaluator:
             raise ValueError(f"unknown kernel {kernel!r}; choose block or pair")
         for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
             costs[p, s] = _reference_cost(self.section(s), cfp_array[p], dcfp)
+        costs[status == NOT_FINITE] = np.inf
+        costs[~np.isfinite(costs)] = np.inf
+        if return_counts:
+            return costs, counts[:, :, 0], counts[:, :, 1]
+        return costs
+
+    def _evaluate_schedules(
+        self,
+        cfps: ArrayLike,
+        dcfp: DesiredCostFunctionParameters | Sequence[float],
+        speed_breakpoints: Sequence[float],
+        return_counts: bool,
+    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        schedules = _check_schedules(cfps, speed_breakpoints)
+        k = len(speed_breakpoints)
+        rows = np.array([s.as_tuple()[k:] for s in schedules])  # 4 K + 2
+        log_weights = np.ascontiguousarray(np.log(rows[:, : 4 * k]).reshape(-1, 4, k))
+        # The pair kernel reads w_kappa_ddot and beta from columns 4 and 5.
+        constant = np.ones((len(schedules), 6))
+        constant[:, 4:] = rows[:, 4 * k :]
+        breakpoints = np.ascontiguousarray(schedules[0].speed_breakpoints, dtype=np.float64)
+        costs, status, counts = self._run_pairs(
+            constant, _dcfp_array(dcfp), breakpoints, log_weights
+        )
+        for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
+            costs[p, s] = _reference_cost(self.section(s), schedules[p], dcfp)
         costs[status == NOT_FINITE] = np.inf
         costs[~np.isfinite(costs)] = np.inf
         if return_counts:
@@ -219,9 +260,15 @@ class FastEvaluator:
         return costs[:n_pop], status[:n_pop], counts[:n_pop]
 
     def _run_pairs(
-        self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]
+        self,
+        cfp_array: NDArray[np.float64],
+        dq: NDArray[np.float64],
+        breakpoints: NDArray[np.float64] = _NO_BREAKPOINTS,
+        log_weights: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         n_pop, n_sec = cfp_array.shape[0], len(self.names)
+        if log_weights is None:
+            log_weights = np.empty((n_pop, 4, 0))
         costs = np.empty((n_pop, n_sec))
         status = np.zeros((n_pop, n_sec), dtype=np.int64)
         counts = np.zeros((n_pop, n_sec, 2), dtype=np.int64)
@@ -231,19 +278,24 @@ class FastEvaluator:
             population_kernel_pairs(
                 cfp_array, dq, order, self.offsets, self.x_init, self.ts, self.u_min,
                 self.u_max, self.v_plan, self.ref_plan, self.delta_d, self.v_sim,
-                self.ref_true, costs, status, counts,
+                self.ref_true, costs, status, counts, breakpoints, log_weights,
             )  # fmt: skip
         return costs, status, counts
 
     def evaluate(
         self,
-        cfp: CostFunctionParameters | Sequence[float],
+        cfp: CostFunctionParameters | SpeedScheduledCFP | Sequence[float],
         dcfp: DesiredCostFunctionParameters | Sequence[float],
     ) -> Evaluation:
         """J of one CFP, as :func:`lat_sim.closed_loop.evaluators.evaluate_reference` returns it."""
         start = time.perf_counter()
-        values = cfp.as_tuple() if isinstance(cfp, CostFunctionParameters) else tuple(cfp)
-        costs = self.evaluate_population(np.array([values], dtype=np.float64), dcfp)[0]
+        if isinstance(cfp, SpeedScheduledCFP):
+            k = cfp.breakpoint_count
+            row = np.array([cfp.as_tuple()[k:]], dtype=np.float64)
+            costs = self.evaluate_population(row, dcfp, speed_breakpoints=cfp.speed_breakpoints)[0]
+        else:
+            values = cfp.as_tuple() if isinstance(cfp, CostFunctionParameters) else tuple(cfp)
+            costs = self.evaluate_population(np.array([values], dtype=np.float64), dcfp)[0]
         result = []
         for name, steps, cost in zip(self.names, self.steps, costs, strict=True):
             if not math.isfinite(cost):
@@ -254,6 +306,29 @@ class FastEvaluator:
             result.append(SectionCost(name, int(steps), float(cost)))
         total = float(sum(c.cost for c in result))
         return Evaluation(total, result, time.perf_counter() - start)
+
+
+def _check_schedules(
+    cfps: ArrayLike, speed_breakpoints: Sequence[float]
+) -> list[SpeedScheduledCFP]:
+    """Rows of 4 K + 2 values to validated schedules (ParameterError naming the field)."""
+    breakpoints = tuple(float(b) for b in speed_breakpoints)
+    k = len(breakpoints)
+    array = np.asarray(cfps, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] != 4 * k + 2:
+        raise ValueError(
+            f"speed-scheduled cfps must have shape (P, {4 * k + 2}) for {k} breakpoints, has "
+            f"{array.shape}"
+        )
+    return [
+        SpeedScheduledCFP(
+            breakpoints,
+            *(tuple(row[i * k : (i + 1) * k]) for i in range(4)),
+            w_curvature_accel=float(row[4 * k]),
+            decay=float(row[4 * k + 1]),
+        )
+        for row in array
+    ]
 
 
 def _check_cfps(cfps: ArrayLike) -> NDArray[np.float64]:
@@ -273,7 +348,7 @@ def _dcfp_array(dcfp: DesiredCostFunctionParameters | Sequence[float]) -> NDArra
 
 def _reference_cost(
     section: PreparedSection,
-    cfp_row: NDArray[np.float64],
+    cfp_row: NDArray[np.float64] | SpeedScheduledCFP,
     dcfp: DesiredCostFunctionParameters | Sequence[float],
 ) -> float:
     """Fallback for a pair whose active-set method did not converge."""
@@ -284,7 +359,11 @@ def _reference_cost(
 
     if not isinstance(dcfp, DesiredCostFunctionParameters):
         dcfp = DesiredCostFunctionParameters.from_sequence(list(dcfp))
-    cfp = CostFunctionParameters.from_sequence(cfp_row.tolist())
+    cfp = (
+        cfp_row
+        if isinstance(cfp_row, SpeedScheduledCFP)
+        else CostFunctionParameters.from_sequence(cfp_row.tolist())
+    )
     try:
         result = simulate_section(section, cfp, OsqpSolver())
     except EvaluationError:
@@ -312,7 +391,7 @@ def evaluate_population(
 
 def evaluate_fast(
     sections: Sequence[PreparedSection] | FastEvaluator,
-    cfp: CostFunctionParameters | Sequence[float],
+    cfp: CostFunctionParameters | SpeedScheduledCFP | Sequence[float],
     dcfp: DesiredCostFunctionParameters | Sequence[float],
 ) -> Evaluation:
     """J of ``cfp`` summed over ``sections``; same result as ``evaluate_reference``."""

@@ -27,15 +27,22 @@ NOT_FINITE = 2  # the closed loop diverged: cost is +inf
 
 @njit(cache=True)
 def simulate_pair(  # type: ignore[no-untyped-def]
-    cfp, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true, counts
-):
+    cfp, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true, counts,
+    breakpoints, log_weights,
+):  # fmt: skip
     """J of one candidate on one section (eq. 10-11); returns (J, status).
 
     ``counts[0]`` receives the number of steps whose plan has an active
-    bound, ``counts[1]`` the number of Riccati passes.
+    bound, ``counts[1]`` the number of Riccati passes. With K > 0
+    ``breakpoints`` (K,) and ``log_weights`` (4, K) the state weights follow a
+    speed schedule (``lat_planner.weights.SpeedScheduledCFP``: at each horizon
+    step ``exp(interp(v_tau, breakpoints, log w))``, tau = N at step N-1's speed)
+    and ``cfp[:4]`` is not used.
     """
     n = v_plan.shape[1]
     w0, w1, w2, w3, r, beta = cfp[0], cfp[1], cfp[2], cfp[3], cfp[4], cfp[5]
+    scheduled = breakpoints.shape[0] > 0
+    wq = np.empty((n + 1 if scheduled else 0, 4))
     q0, q1, q2, q3, qr = dq[0], dq[1], dq[2], dq[3], dq[4]
     bounded = lo > -np.inf or hi < np.inf
     gains = np.empty((n, 10))
@@ -62,6 +69,11 @@ def simulate_pair(  # type: ignore[no-untyped-def]
             break
         v_row = v_plan[k]
         ref_row = ref_plan[k]
+        if scheduled:
+            for tau in range(n + 1):
+                v = v_row[min(tau, n - 1)]
+                for j in range(4):
+                    wq[tau, j] = math.exp(np.interp(v, breakpoints, log_weights[j]))
         # Reference switch (eq. 8): plan from the state relative to the estimate.
         xk[0] = x0 + delta_d[k]
         xk[1] = x1
@@ -69,7 +81,7 @@ def simulate_pair(  # type: ignore[no-untyped-def]
         xk[3] = x3
         if bounded:
             its = plan_bounded(
-                v_row, ref_row, ts, w0, w1, w2, w3, r, beta, lo, hi, xk, u, fixed,
+                v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, xk, u, fixed,
                 u_fixed, gains, work,
             )  # fmt: skip
             if its < 0:
@@ -88,7 +100,7 @@ def simulate_pair(  # type: ignore[no-untyped-def]
             if active:
                 constrained += 1
         else:
-            riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, fixed, u_fixed, gains)
+            riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains)
             passes += 1
             g = gains[0]
             u0 = g[4] - (g[0] * xk[0] + g[1] * x1 + g[2] * x2 + g[3] * x3)
@@ -110,9 +122,10 @@ def simulate_pair(  # type: ignore[no-untyped-def]
 @njit(cache=True, parallel=True)
 def population_kernel_pairs(  # type: ignore[no-untyped-def]
     cfps, dq, order, offsets, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true,
-    costs, status, counts,
+    costs, status, counts, breakpoints, log_weights,
 ):  # fmt: skip
-    """All (candidate, section) pairs in ``order`` (longest first), in parallel."""
+    """All (candidate, section) pairs in ``order`` (longest first), in parallel;
+    ``log_weights`` (P, 4, K) the candidates' schedules (K = 0: constant weights)."""
     n_sections = offsets.shape[0] - 1
     for i in prange(order.shape[0]):
         pair = order[i]
@@ -120,7 +133,8 @@ def population_kernel_pairs(  # type: ignore[no-untyped-def]
         s = pair % n_sections
         cost, st = simulate_pair(
             cfps[p], dq, offsets[s], offsets[s + 1], x_init[s], ts[s], lo[s], hi[s],
-            v_plan, ref_plan, delta_d, v_sim, ref_true, counts[p, s],
+            v_plan, ref_plan, delta_d, v_sim, ref_true, counts[p, s], breakpoints,
+            log_weights[p],
         )  # fmt: skip
         costs[p, s] = cost
         status[p, s] = st

@@ -18,7 +18,7 @@ from lat_planner.mpc import Plan, plan_step
 from lat_planner.qp import PlanningProblem
 from lat_planner.qp_solver import QPSolver
 from lat_planner.vehicle_model import discrete_model
-from lat_planner.weights import CostFunctionParameters
+from lat_planner.weights import PlannerWeights
 from numpy.typing import NDArray
 
 from lat_sim.closed_loop.reference_switch import planner_initial_state
@@ -80,7 +80,7 @@ def run_closed_loop(
 
 def simulate_section(
     section: PreparedSection,
-    cfp: CostFunctionParameters,
+    cfp: PlannerWeights,
     solver: QPSolver | None = None,
     plans: list[Plan] | None = None,
 ) -> ClosedLoopResult:
