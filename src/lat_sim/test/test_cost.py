@@ -58,3 +58,17 @@ def test_overflow_is_an_infinite_cost_without_warnings() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert closed_loop_cost(states, np.zeros((2, 4)), np.zeros(1), DCFP) == np.inf
+
+
+def test_stage_costs_are_the_terms_that_sum_to_j() -> None:
+    from lat_sim.closed_loop.cost import stage_costs
+
+    rng = np.random.default_rng(3)
+    states, desired, inputs = rng.normal(size=(6, 4)), rng.normal(size=(6, 4)), rng.normal(size=5)
+    dcfp = DesiredCostFunctionParameters(1.0, 2.0, 3.0, 4.0, 5.0)
+    terms = stage_costs(states, desired, inputs, dcfp)
+    assert terms.shape == (6,)
+    by_hand = ((states - desired) ** 2 * [1, 2, 3, 4]).sum(axis=1)
+    by_hand[:5] += 5.0 * inputs**2
+    np.testing.assert_allclose(terms, by_hand, rtol=1e-15)
+    assert float(terms.sum()) == pytest.approx(closed_loop_cost(states, desired, inputs, dcfp))

@@ -286,11 +286,14 @@ def heat_map(cells: Sequence[CellOutcome], path: Path) -> Path:
     ax.set_xlabel("sample time Ts (s)")
     ax.set_ylabel("horizon N (steps)")
     ax.set_title("tuned planner, test J·Ts/T (lower is better)")
+    low, high = np.nanmin(grid), np.nanmax(grid)
     for i, n in enumerate(horizons):
         for j, t in enumerate(times):
             if math.isfinite(grid[i, j]):
+                # Dark text on the light (low-cost) end of the reversed viridis map.
+                light = high == low or (grid[i, j] - low) / (high - low) < 0.5
                 ax.text(j, i, f"{grid[i, j]:.3g}\n{n * t:g} s", ha="center", va="center",
-                        color="white", fontsize=8)  # fmt: skip
+                        color="black" if light else "white", fontsize=8)  # fmt: skip
     fig.colorbar(image, ax=ax)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
