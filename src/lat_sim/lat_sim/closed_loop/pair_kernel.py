@@ -70,7 +70,21 @@ def simulate_pair(  # type: ignore[no-untyped-def]
         v_row = v_plan[k]
         ref_row = ref_plan[k]
         if scheduled:
-            for tau in range(n + 1):
+            # A prepared section's horizons slide along one speed profile (v_plan[k+1, tau]
+            # = v_plan[k, tau+1]): then the rows of the step before move up by one and
+            # only the last two are new (the same numbers as computing every row).
+            first = 0
+            if k > start:
+                first = n - 1
+                for tau in range(n - 1):
+                    if v_row[tau] != v_plan[k - 1, tau + 1]:
+                        first = 0
+                        break
+                if first > 0:
+                    for tau in range(n - 1):
+                        for j in range(4):
+                            wq[tau, j] = wq[tau + 1, j]
+            for tau in range(first, n + 1):
                 v = v_row[min(tau, n - 1)]
                 for j in range(4):
                     wq[tau, j] = math.exp(np.interp(v, breakpoints, log_weights[j]))
