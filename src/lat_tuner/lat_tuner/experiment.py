@@ -6,6 +6,10 @@ planners (:mod:`lat_tuner.neutral`), times seeded factors in [0.25, 4], as the
 paper made its sets. Besides the costs, each set's outcome holds the mean and
 maximum absolute deviations of the states on the test data, of the DCFP and
 of the tuned planner (the figures the paper gives for its tuned planner).
+With several optimizers (``--optimizer de,cmaes``) every set is tuned by each,
+and :func:`comparison_markdown` sets them side by side: the test J each
+reaches and the candidate evaluations each needs to come within 0.5 % of the
+better of the two (on the best train J of the per-generation history).
 """
 
 from __future__ import annotations
@@ -23,11 +27,12 @@ from lat_tuner.backends.base import make_backend
 from lat_tuner.data import TuningData
 from lat_tuner.neutral import PAPER_MEAN_ABS_DEVIATIONS, Deviations, deviations, neutral_weights
 from lat_tuner.paper_sets import PAPER_RELATIVE_CHANGES_PERCENT
-from lat_tuner.search import DESettings
+from lat_tuner.search import Generation, SearchSettings
 from lat_tuner.search.problem import scaled_like
 from lat_tuner.tune import TuneResult, tune
 
 FACTOR_RANGE = (0.25, 4.0)
+WITHIN = 0.005  # "within 0.5 % of the better" (comparison_markdown)
 
 
 class SetOutcome(NamedTuple):
@@ -43,6 +48,10 @@ class SetOutcome(NamedTuple):
     @property
     def relative_change(self) -> float:
         return (self.test_tuned_planner - self.test_dcfp_planner) / self.test_dcfp_planner
+
+    @property
+    def optimizer(self) -> str:
+        return self.result.settings.optimizer
 
 
 def generate_dcfps(
@@ -64,7 +73,7 @@ def generate_dcfps(
 def run_experiment(
     data: TuningData,
     sets: Sequence[tuple[str, DesiredCostFunctionParameters]],
-    settings: DESettings,
+    settings: SearchSettings | Sequence[SearchSettings],
     *,
     backend: str = "inprocess",
     scheduler: str | None = None,
@@ -72,13 +81,15 @@ def run_experiment(
 ) -> list[SetOutcome]:
     """Tune each set on ``data.train`` with ``settings`` (the same seed for every
     set) on the named backend, and judge it on ``data.test`` with the fast
-    evaluator."""
+    evaluator. A sequence of settings (one per optimizer) tunes every set with
+    each, in that order: the outcomes are set by set, optimizer by optimizer."""
+    searches = [settings] if isinstance(settings, SearchSettings) else list(settings)
     outcomes = []
-    for name, dcfp in sets:
+    for (name, dcfp), search in ((s, search) for s in sets for search in searches):
         start = time.perf_counter()
         evaluator = make_backend(backend, data.train, dcfp, scheduler=scheduler, workers=workers)
         try:
-            result = tune(data.train, dcfp, settings, evaluator)
+            result = tune(data.train, dcfp, search, evaluator)
         finally:
             evaluator.close()
         tuned = scaled_like(result.tuned_cfp, dcfp)
@@ -103,27 +114,77 @@ def run_experiment(
 def table_markdown(outcomes: Sequence[SetOutcome]) -> str:
     """Tables 2 and 3 of the paper side by side, with the paper's change where known."""
     head = (
-        "| set | w_d | w_theta | w_kappa | w_kappa_dot | w_kappa_ddot | beta | "
-        "test J, DCFP planner | test J, tuned planner | change | paper's change | time |"
+        "| set | optimizer | w_d | w_theta | w_kappa | w_kappa_dot | w_kappa_ddot | beta | "
+        "test J, DCFP planner | test J, tuned planner | change | paper's change | "
+        "evaluations | time |"
     )
-    lines = [head, "|" + "---|" * 12]
+    lines = [head, "|" + "---|" * 14]
     for o in outcomes:
         tuned = scaled_like(o.result.tuned_cfp, o.dcfp)
         paper = PAPER_RELATIVE_CHANGES_PERCENT.get(o.name)
         paper_text = f"{paper:+.2f} %" if paper is not None else ""
         lines.append(
-            f"| {o.name} | "
+            f"| {o.name} | {o.optimizer} | "
             + " | ".join(f"{w:.3g}" for w in tuned.as_tuple()[:5])
             + f" | {tuned.decay:.3f} | {o.test_dcfp_planner:.2f} | {o.test_tuned_planner:.2f} | "
-            f"{100 * o.relative_change:+.2f} % | {paper_text} | {o.wall_time_s:.1f} s |"
+            f"{100 * o.relative_change:+.2f} % | {paper_text} | "
+            f"{o.result.outcome.evaluations} | {o.wall_time_s:.1f} s |"
         )
-    changes = [o.relative_change for o in outcomes]
-    improved = sum(c < 0 for c in changes)
+    lines.append("")
+    for optimizer in dict.fromkeys(o.optimizer for o in outcomes):
+        changes = [o.relative_change for o in outcomes if o.optimizer == optimizer]
+        improved = sum(c < 0 for c in changes)
+        lines.append(
+            f"Mean relative change on test, {optimizer}: {100 * np.mean(changes):+.2f} % "
+            f"({improved} of {len(changes)} sets improved); the paper: -4.13 % (7 of 10), "
+            "2.5 h per set."
+        )
+    return "\n".join(lines)
+
+
+def evaluations_to_reach(history: Sequence[Generation], target: float) -> int | None:
+    """Candidate evaluations until the best train J was <= ``target`` (None: never)."""
+    for record in history:
+        if record.best_cost <= target:
+            return record.evaluations
+    return None
+
+
+def comparison_markdown(outcomes: Sequence[SetOutcome], within: float = WITHIN) -> str:
+    """Per set: each optimizer's test J and the evaluations it needed to come within
+    ``within`` of the better optimizer's final best train J (from its history)."""
+    optimizers = list(dict.fromkeys(o.optimizer for o in outcomes))
+    by_set: dict[str, dict[str, SetOutcome]] = {}
+    for o in outcomes:
+        by_set.setdefault(o.name, {})[o.optimizer] = o
+    head = (
+        "| set | "
+        + " | ".join(f"test J, {name}" for name in optimizers)
+        + " | best train J | "
+        + " | ".join(f"evaluations to {100 * within:g} %, {name}" for name in optimizers)
+        + " |"
+    )
+    lines = [head, "|" + "---|" * (2 + 2 * len(optimizers))]
+    for set_name, runs in by_set.items():
+        best = min(r.result.outcome.cost for r in runs.values())
+        target = best + within * abs(best)
+        cells = [f"{runs[n].test_tuned_planner:.2f}" if n in runs else "" for n in optimizers]
+        cells.append(f"{best:.2f}")
+        for n in optimizers:
+            if n not in runs:
+                cells.append("")
+                continue
+            outcome = runs[n].result.outcome
+            reached = evaluations_to_reach(outcome.history, target)
+            cells.append(
+                str(reached) if reached is not None else f"not reached ({outcome.evaluations})"
+            )
+        lines.append(f"| {set_name} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        f"Mean relative change on test: {100 * np.mean(changes):+.2f} % "
-        f"({improved} of {len(changes)} sets improved); the paper: -4.13 % (7 of 10), "
-        "2.5 h per set.",
+        f"Evaluations: candidates evaluated until the best train J (the search's own cost, "
+        f"eq. 10) was within {100 * within:g} % of the lower of the optimizers' final best "
+        "train J for the set; 'not reached' gives the evaluations of the whole run.",
     ]
     return "\n".join(lines)
 

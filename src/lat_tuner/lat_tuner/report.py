@@ -18,6 +18,7 @@ from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
 
 from lat_tuner.data import TuningData, fingerprint
 from lat_tuner.search.problem import scaled_like
+from lat_tuner.search.settings import METHODS
 from lat_tuner.tune import TuneResult
 
 PLANNER_NODE = "/**/lat_planner"  # any namespace: also the tuner's worker pairs
@@ -78,10 +79,8 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
         "initial_cfp": asdict(result.initial_cfp),
         "costs": costs,
         "optimizer": {
-            "method": (
-                "differential evolution: scipy's DifferentialEvolutionSolver stepped a "
-                "generation at a time (vectorized, deferred updating, no polish)"
-            ),
+            "name": result.settings.optimizer,
+            "method": METHODS[result.settings.optimizer],
             "settings": asdict(result.settings),
             "generations": outcome.generations,
             "evaluations": outcome.evaluations,
@@ -188,7 +187,8 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
     text += [
         "## Run",
         "",
-        f"- {opt['generations']} generations, {opt['evaluations']} candidate evaluations, "
+        f"- {opt['name']}: {opt['generations']} generations, {opt['evaluations']} candidate "
+        "evaluations, "
         f"{opt['message']}; {report['runtime_s']:.1f} s, seed {report['seed']}, "
         f"backend {report['backend']}",
         f"- data: {data['source']} ({data['split']} split), train {data['train_duration_s']:.1f} s "

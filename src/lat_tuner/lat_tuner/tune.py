@@ -2,8 +2,8 @@
 
 ``tune(train, dcfp, settings, backend)`` searches (log10 w_d, log10 w_theta,
 log10 w_kappa, log10 w_kappa_dot, beta) with w_kappa_ddot = 1, started at the
-DCFP (:mod:`lat_tuner.search.problem`), by differential evolution
-(:mod:`lat_tuner.search`). The caller builds the backend
+DCFP (:mod:`lat_tuner.search.problem`), by differential evolution or CMA-ES
+(:mod:`lat_tuner.search`: the type of ``settings`` chooses). The caller builds the backend
 (:func:`lat_tuner.backends.base.make_backend`) and closes it.
 """
 
@@ -21,7 +21,16 @@ from lat_sim.closed_loop.section import PreparedSection
 from lat_tuner.backends.base import Backend, backend_name
 from lat_tuner.data import fingerprint
 from lat_tuner.errors import TunerError
-from lat_tuner.search import DEOutcome, DESettings, check_resume, run_de
+from lat_tuner.search import (
+    CMAESSettings,
+    DESettings,
+    SearchOutcome,
+    SearchSettings,
+    check_resume,
+    check_resume_cmaes,
+    run_cmaes,
+    run_de,
+)
 from lat_tuner.search.de import OnGeneration
 from lat_tuner.search.problem import BOUNDS, cfp_from_variables, cfp_rows, initial_variables
 
@@ -30,8 +39,8 @@ class TuneResult(NamedTuple):
     dcfp: DesiredCostFunctionParameters
     initial_cfp: CostFunctionParameters  # beta = 1, DCFP scaled to w_kappa_ddot = 1
     tuned_cfp: CostFunctionParameters  # w_kappa_ddot = 1
-    outcome: DEOutcome
-    settings: DESettings  # the seed is settings.seed
+    outcome: SearchOutcome
+    settings: SearchSettings  # the seed is settings.seed; settings.optimizer names the search
     backend: str
     data_fingerprint: str
     steps_per_candidate: int
@@ -48,19 +57,23 @@ def check_checkpoint(
     path: Path,
     train: Sequence[PreparedSection],
     dcfp: DesiredCostFunctionParameters,
-    settings: DESettings,
+    settings: SearchSettings,
     backend: str,
 ) -> None:
     """Raise :class:`~lat_tuner.errors.CheckpointError` unless ``path`` resumes the
     tuning ``tune(train, dcfp, settings, <backend named backend>)``: before a
     caller starts an expensive backend."""
-    check_resume(path, BOUNDS, initial_variables(dcfp), settings, _identity(train, dcfp, backend))
+    identity = _identity(train, dcfp, backend)
+    if isinstance(settings, CMAESSettings):
+        check_resume_cmaes(path, BOUNDS, initial_variables(dcfp), settings, identity)
+    else:
+        check_resume(path, BOUNDS, initial_variables(dcfp), settings, identity)
 
 
 def tune(
     train: Sequence[PreparedSection],
     dcfp: DesiredCostFunctionParameters,
-    settings: DESettings,
+    settings: SearchSettings,
     backend: Backend,
     *,
     on_generation: OnGeneration | None = None,
@@ -78,13 +91,16 @@ def tune(
     """
     if not train:
         raise TunerError("no training sections to tune on")
-    if not isinstance(settings, DESettings):
-        raise TunerError(f"settings must be a DESettings, got {type(settings).__name__}")
+    if not isinstance(settings, (DESettings, CMAESSettings)):
+        raise TunerError(
+            f"settings must be a DESettings or CMAESSettings, got {type(settings).__name__}"
+        )
     start = time.perf_counter()
     x0 = initial_variables(dcfp)
     name = backend_name(backend)
     identity = _identity(train, dcfp, name)
-    outcome = run_de(
+    search = run_cmaes if isinstance(settings, CMAESSettings) else run_de
+    outcome = search(
         lambda population: backend.costs(cfp_rows(population)),
         BOUNDS,
         x0,

@@ -57,7 +57,7 @@ def test_what_is_written_reads_back_unchanged(written: tuple[Path, CheckpointDat
         np.testing.assert_array_equal(back.solver.arrays[name], array)
     assert back.solver.kinds == data.solver.kinds
     assert back.solver.rng_state == data.solver.rng_state
-    assert back.solver.scipy_version == data.solver.scipy_version
+    assert back.solver.library_version == data.solver.library_version
     assert back.history == data.history  # floats exactly, inf included
     assert (back.generation, back.evaluations, back.elapsed_s) == (2, 20, 1.25)
     check_identity(back, data.identity, path)  # tuples come back as lists: still the same

@@ -78,7 +78,7 @@ def test_data_and_seed_reach_the_loading_and_the_search(
     ((args, kwargs),) = spies["load_tuning_data"].calls
     assert args[0] == [prepared] and kwargs["seed"] == 6
     ((run_args, _),) = spies["run_experiment"].calls
-    assert run_args[2].seed == 6
+    assert [s.seed for s in run_args[2]] == [6]
     assert json.loads((tmp_path / "o" / "experiment.json").read_text())["seed"] == 6
 
 
@@ -122,8 +122,9 @@ def test_each_search_option_reaches_the_settings(
 ) -> None:
     experiment_cli.main(_args(prepared, tmp_path / "o", **{option: text}))
     ((args, _),) = spies["run_experiment"].calls
-    assert getattr(args[2], field) == value
-    saved = json.loads((tmp_path / "o" / "experiment.json").read_text())["settings"][field]
+    (settings,) = args[2]
+    assert getattr(settings, field) == value
+    saved = json.loads((tmp_path / "o" / "experiment.json").read_text())["settings"]["de"][field]
     assert saved == (list(value) if isinstance(value, tuple) else value)
 
 

@@ -214,7 +214,7 @@ def _damaged(state: SolverState, name: str, value: np.ndarray) -> SolverState:
             lambda s: s._replace(rng_state={"bit_generator": "PCG64", "state": 3}),
             "the random generator state is damaged",
         ),
-        (lambda s: s._replace(scipy_version="1.16.0"), "was written with scipy 1.16.0"),
+        (lambda s: s._replace(library_version="1.16.0"), "was written with scipy 1.16.0"),
     ],
 )
 def test_a_damaged_or_foreign_state_is_refused_and_changes_nothing(

@@ -120,5 +120,5 @@ def test_tune_refuses_no_data_and_settings_of_another_type(small_data: tuple) ->
     backend = InProcessBackend(train, dcfp)
     with pytest.raises(TunerError, match="no training sections"):
         tune([], dcfp, SETTINGS, backend)
-    with pytest.raises(TunerError, match="settings must be a DESettings, got dict"):
+    with pytest.raises(TunerError, match="must be a DESettings or CMAESSettings, got dict"):
         tune(train, dcfp, {"seed": 1}, backend)  # type: ignore[arg-type]

@@ -1,8 +1,9 @@
 """Options shared by ``tune`` and ``experiment``: the DCFP, the search settings, the backend.
 
 Each option is written once here, and turned into its value (a DCFP, a
-:class:`~lat_tuner.search.DESettings`) by one function, so that both
-executables pass every option on.
+:class:`~lat_tuner.search.DESettings` or :class:`~lat_tuner.search.CMAESSettings`)
+by one function, so that both executables pass every option on. An option of
+one optimizer given for the other alone is refused with one line.
 """
 
 from __future__ import annotations
@@ -14,9 +15,17 @@ from lat_planner.weights import DesiredCostFunctionParameters
 
 from lat_tuner.backends.base import BACKENDS
 from lat_tuner.paper_sets import SET_NAMES, paper_dcfp
-from lat_tuner.search import INITS, STRATEGIES, DESettings
+from lat_tuner.search import (
+    INITS,
+    OPTIMIZERS,
+    STRATEGIES,
+    CMAESSettings,
+    DESettings,
+    SearchSettings,
+)
 
 _DEFAULTS = DESettings()
+_CMAES_DEFAULTS = CMAESSettings()
 
 
 def dcfp_argument(text: str) -> DesiredCostFunctionParameters:
@@ -49,56 +58,157 @@ def mutation_argument(text: str) -> float | tuple[float, float]:
     raise argparse.ArgumentTypeError(f"F or FMIN,FMAX, got {text!r}")
 
 
-def add_search_arguments(parser: argparse.ArgumentParser) -> None:
-    """The differential evolution settings (:class:`DESettings`) and the seed."""
-    group = parser.add_argument_group("search (differential evolution)")
+DE_ONLY = ("strategy", "mutation", "recombination", "init")
+CMAES_ONLY = ("sigma0",)
+
+
+def optimizers_argument(text: str) -> list[str]:
+    """``de``, ``cmaes`` or both, comma-separated (``experiment --optimizer de,cmaes``)."""
+    names = [part.strip().lower() for part in text.split(",")]
+    for name in names:
+        if name not in OPTIMIZERS:
+            raise argparse.ArgumentTypeError(
+                f"{name!r} is not an optimizer: give {', '.join(OPTIMIZERS)} or both, "
+                f"comma-separated"
+            )
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"an optimizer is named twice in {text!r}")
+    return names
+
+
+def add_search_arguments(parser: argparse.ArgumentParser, several: bool = False) -> None:
+    """The optimizer, its settings (:class:`DESettings`, :class:`CMAESSettings`) and the seed.
+
+    ``several``: ``--optimizer`` takes a comma-separated list (experiment).
+    """
+    group = parser.add_argument_group(
+        "search (differential evolution, or CMA-ES with --optimizer cmaes)"
+    )
+    if several:
+        group.add_argument(
+            "--optimizer",
+            type=optimizers_argument,
+            default=["de"],
+            metavar="de|cmaes|de,cmaes",
+            help="run each named optimizer on every set (default de)",
+        )
+    else:
+        group.add_argument(
+            "--optimizer",
+            choices=OPTIMIZERS,
+            default="de",
+            help="differential evolution (default, scipy's solver) or CMA-ES (cmaes.CMA)",
+        )
     group.add_argument(
         "--seed",
         type=int,
         default=_DEFAULTS.seed,
-        help="of the search and of a train/test split made here",
+        help="of the search and of a train/test split made here (CMA-ES: < 2**32)",
     )
     group.add_argument(
-        "--maxiter", type=int, default=_DEFAULTS.maxiter, help="DE generations at most"
+        "--maxiter",
+        type=int,
+        default=_DEFAULTS.maxiter,
+        help=f"generations at most, DE and CMA-ES (default {_DEFAULTS.maxiter})",
     )
     group.add_argument(
-        "--popsize", type=int, default=_DEFAULTS.popsize, help="population = popsize x 5"
+        "--popsize",
+        type=int,
+        help=f"population = popsize x 5 candidates per generation, DE and CMA-ES "
+        f"(default: DE {_DEFAULTS.popsize}; CMA-ES 8 candidates, cmaes's 4 + 3 ln 5)",
     )
     group.add_argument(
-        "--tol", type=float, default=_DEFAULTS.tol, help="relative tolerance of the costs' spread"
+        "--tol",
+        type=float,
+        default=_DEFAULTS.tol,
+        help="stop when the costs' standard deviation <= atol + tol |mean| (DE: of the "
+        "population; CMA-ES: of a generation's candidates, besides cmaes's own should_stop)",
     )
     group.add_argument(
         "--atol", type=float, default=_DEFAULTS.atol, help="absolute tolerance of the spread"
     )
-    group.add_argument("--strategy", choices=STRATEGIES, default=_DEFAULTS.strategy)
+    group.add_argument(
+        "--strategy",
+        choices=STRATEGIES,
+        help=f"DE only: the mutation strategy (default {_DEFAULTS.strategy})",
+    )
     group.add_argument(
         "--mutation",
         type=mutation_argument,
-        default=_DEFAULTS.mutation,
         metavar="F_OR_FMIN,FMAX",
-        help="differential weight in [0, 2), or a range to dither in (default 0.5,1)",
+        help="DE only: differential weight in [0, 2), or a range to dither in (default 0.5,1)",
     )
     group.add_argument(
         "--recombination",
         type=float,
-        default=_DEFAULTS.recombination,
-        help="crossover probability in [0, 1]",
+        help=f"DE only: crossover probability in [0, 1] (default {_DEFAULTS.recombination})",
     )
-    group.add_argument("--init", choices=INITS, default=_DEFAULTS.init, help="first population")
+    group.add_argument(
+        "--init",
+        choices=INITS,
+        help=f"DE only: how the first population is drawn (default {_DEFAULTS.init})",
+    )
+    group.add_argument(
+        "--sigma0",
+        type=float,
+        help=f"CMA-ES only: initial step size as a share of each variable's range, in (0, 1] "
+        f"(default {_CMAES_DEFAULTS.sigma0})",
+    )
 
 
-def search_settings(args: argparse.Namespace) -> DESettings:
-    """The settings the search options name (raises SettingsError with the valid range)."""
+def _optimizers(args: argparse.Namespace) -> list[str]:
+    return list(args.optimizer) if isinstance(args.optimizer, list) else [args.optimizer]
+
+
+def check_optimizer_options(args: argparse.Namespace) -> None:
+    """Refuse an option given for an optimizer that none of ``--optimizer`` names."""
+    names = _optimizers(args)
+    for options, owner, full_name in (
+        (DE_ONLY, "de", "differential evolution"),
+        (CMAES_ONLY, "cmaes", "CMA-ES"),
+    ):
+        if owner in names:
+            continue
+        for option in options:
+            if getattr(args, option, None) is not None:
+                raise ValueError(
+                    f"--{option} is an option of {full_name} (--optimizer {owner}): it has no "
+                    f"meaning for --optimizer {','.join(names)}"
+                )
+
+
+def search_settings(args: argparse.Namespace, optimizer: str | None = None) -> SearchSettings:
+    """The settings the search options name for ``optimizer`` (default: ``--optimizer``).
+
+    Raises ValueError for an option of the other optimizer and SettingsError
+    (with the valid range) for a bad value.
+    """
+    check_optimizer_options(args)
+    name = optimizer if optimizer is not None else _optimizers(args)[0]
+    if name == "cmaes":
+        return CMAESSettings(
+            seed=args.seed,
+            popsize=args.popsize,
+            maxiter=args.maxiter,
+            tol=args.tol,
+            atol=args.atol,
+            sigma0=_CMAES_DEFAULTS.sigma0 if args.sigma0 is None else args.sigma0,
+        )
+
+    def given(option: str) -> object:
+        value = getattr(args, option)
+        return getattr(_DEFAULTS, option) if value is None else value
+
     return DESettings(
         seed=args.seed,
-        popsize=args.popsize,
+        popsize=given("popsize"),  # type: ignore[arg-type]
         maxiter=args.maxiter,
         tol=args.tol,
         atol=args.atol,
-        strategy=args.strategy,
-        mutation=args.mutation,
-        recombination=args.recombination,
-        init=args.init,
+        strategy=given("strategy"),  # type: ignore[arg-type]
+        mutation=given("mutation"),  # type: ignore[arg-type]
+        recombination=given("recombination"),  # type: ignore[arg-type]
+        init=given("init"),  # type: ignore[arg-type]
     )
 
 

@@ -7,6 +7,7 @@ Example::
 
     experiment --data .cache/dataset/prepared --sets A-J --seed 1 --out out/experiment
     experiment --data bags --generate 5 --seed 1 --out out/generated
+    experiment --data .cache/dataset/prepared --sets A-J --optimizer de,cmaes --out out/both
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from lat_tuner.cli.arguments import add_backend_arguments, add_search_arguments,
 from lat_tuner.data import load_tuning_data
 from lat_tuner.errors import TunerError
 from lat_tuner.experiment import (
+    comparison_markdown,
     deviations_markdown,
     generate_dcfps,
     run_experiment,
@@ -65,11 +67,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="instead: K sets from neutral weights x factors in [0.25, 4]",
     )
     parser.add_argument("--out", required=True, type=Path, metavar="DIR")
-    add_search_arguments(parser)
+    add_search_arguments(parser, several=True)
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
     try:
-        settings = search_settings(args)
+        searches = [search_settings(args, name) for name in args.optimizer]
         check_backend_options(args.backend, args.scheduler, args.workers)
         if args.generate is not None and args.generate < 1:
             raise ValueError(f"--generate must be >= 1, got {args.generate}")
@@ -87,7 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         outcomes = run_experiment(
             data,
             sets,
-            settings,
+            searches,
             backend=args.backend,
             scheduler=args.scheduler,
             workers=args.workers,
@@ -97,17 +99,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         fail(PROG, "interrupted", 130)
     table = table_markdown(outcomes) + "\n\n" + deviations_markdown(outcomes)
+    if len(searches) > 1:
+        table += "\n\n" + comparison_markdown(outcomes)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "experiment.md").write_text("# Experiment\n\n" + table + "\n")
     records = [
         {
             "set": o.name,
+            "optimizer": o.optimizer,
             "dcfp": asdict(o.dcfp),
             "tuned_cfp": asdict(scaled_like(o.result.tuned_cfp, o.dcfp)),
             "test_cost_dcfp_planner": o.test_dcfp_planner,
             "test_cost_tuned_planner": o.test_tuned_planner,
             "relative_change": o.relative_change,
             "generations": o.result.outcome.generations,
+            "evaluations": o.result.outcome.evaluations,
+            "message": o.result.outcome.message,
+            "best_train_cost": o.result.outcome.cost,
+            "history": [g._asdict() for g in o.result.outcome.history],
             **{
                 f"test_{kind}_abs_deviations_{planner}_planner": getattr(
                     getattr(o, f"test_deviations_{planner}_planner"), f"{kind}_abs"
@@ -120,9 +129,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         for o in outcomes
     ]
     summary = {
-        "seed": settings.seed,
+        "seed": args.seed,
         "data": data.source,
-        "settings": asdict(settings),
+        "optimizers": list(args.optimizer),
+        "settings": {s.optimizer: asdict(s) for s in searches},
         "backend": args.backend,
         "train_sections": len(data.train),
         "test_sections": len(data.test),

@@ -3,6 +3,7 @@
 Example::
 
     tune --data bags --dcfp A --seed 1 --out out/tune_A --maxiter 40
+    tune --data bags --dcfp A --seed 1 --out out/tune_A_cmaes --optimizer cmaes
 """
 
 from __future__ import annotations
@@ -32,10 +33,11 @@ from lat_tuner.errors import TunerError
 from lat_tuner.report import add_ros_validation, write_outputs
 from lat_tuner.search import Generation
 from lat_tuner.search.checkpoint import FILE_NAME
-from lat_tuner.search.settings import DESettings
+from lat_tuner.search.settings import SearchSettings
 from lat_tuner.tune import check_checkpoint, tune
 
 PROG = "lat_tuner tune"
+PROGRESS_NAMES = {"de": "DE", "cmaes": "CMA-ES"}
 
 
 def build_parser() -> OneLineArgumentParser:
@@ -145,7 +147,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         fail(PROG, str(err))
 
 
-def run(args: argparse.Namespace, dcfp: DesiredCostFunctionParameters, settings: DESettings) -> int:
+def run(
+    args: argparse.Namespace, dcfp: DesiredCostFunctionParameters, settings: SearchSettings
+) -> int:
     """Load, tune and write the outputs (under the lock of ``--out``)."""
     checkpoint = args.out / FILE_NAME
     if not args.resume and checkpoint.exists():
@@ -170,7 +174,11 @@ def run(args: argparse.Namespace, dcfp: DesiredCostFunctionParameters, settings:
         from tqdm import tqdm
 
         progress = tqdm(
-            total=settings.maxiter, desc="DE", unit="gen", file=sys.stderr, dynamic_ncols=True
+            total=settings.maxiter,
+            desc=PROGRESS_NAMES[settings.optimizer],
+            unit="gen",
+            file=sys.stderr,
+            dynamic_ncols=True,
         )
 
     def on_generation(record: Generation, best: np.ndarray) -> None:
@@ -213,7 +221,8 @@ def run(args: argparse.Namespace, dcfp: DesiredCostFunctionParameters, settings:
         validate(args.out, report, result, data)
     print(
         f"wrote {args.out}/tuned.yaml, report.json, report.md "
-        f"({result.outcome.generations} generations, {result.wall_time_s:.1f} s)"
+        f"({PROGRESS_NAMES[settings.optimizer]}: {result.outcome.generations} generations, "
+        f"{result.outcome.evaluations} candidate evaluations, {result.wall_time_s:.1f} s)"
     )
     return 0
 

@@ -1,24 +1,41 @@
-"""The search: differential evolution over the tuning problem's box, with exact resume.
+"""The search: differential evolution or CMA-ES over the tuning problem's box, with exact resume.
 
 - ``problem``: the paper's problem (eq. 10) as a box in five search variables;
-- ``settings``: the DE settings, validated when made;
+- ``settings``: the DE and CMA-ES settings, validated when made;
 - ``de``: DE stepped one generation at a time, checkpointed after each;
+- ``cma_es``: CMA-ES stepped one generation at a time, checkpointed after each;
 - ``scipy_de_state``: the one module that touches scipy's private solver;
+- ``cmaes_state``: the one module that touches the state of ``cmaes.CMA``;
 - ``checkpoint``: ``checkpoint.npz``, written atomically, checked on reading.
 
-``lat_tuner.tune`` runs it with a backend from ``lat_tuner.backends``.
+``lat_tuner.tune`` runs either with a backend from ``lat_tuner.backends``.
 """
 
 from lat_tuner.search.checkpoint import Generation
+from lat_tuner.search.cma_es import check_resume_cmaes, run_cmaes
 from lat_tuner.search.de import DEOutcome, check_resume, run_de
-from lat_tuner.search.settings import INITS, STRATEGIES, DESettings
+from lat_tuner.search.outcome import SearchOutcome
+from lat_tuner.search.settings import (
+    INITS,
+    OPTIMIZERS,
+    STRATEGIES,
+    CMAESSettings,
+    DESettings,
+    SearchSettings,
+)
 
 __all__ = [
     "INITS",
+    "OPTIMIZERS",
     "STRATEGIES",
+    "CMAESSettings",
     "DEOutcome",
     "DESettings",
     "Generation",
+    "SearchOutcome",
+    "SearchSettings",
     "check_resume",
+    "check_resume_cmaes",
+    "run_cmaes",
     "run_de",
 ]

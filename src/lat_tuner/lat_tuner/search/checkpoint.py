@@ -1,10 +1,12 @@
 """``checkpoint.npz``: the search's complete state after a generation, in one file.
 
-The file holds the solver's saved attributes as arrays (``solver.<name>``,
-see :mod:`lat_tuner.search.scipy_de_state`) and one JSON string ``meta``:
-the generation count, evaluations, elapsed time, the history, the random
-generator's state, the scipy release and the identity of the tuning (seed,
-settings, data fingerprint, DCFP, backend, ...). It is written to a temporary
+The file holds the optimizer's saved attributes as arrays (``solver.<name>``,
+see :mod:`lat_tuner.search.scipy_de_state` for DE and
+:mod:`lat_tuner.search.cmaes_state` for CMA-ES) and one JSON string ``meta``:
+the optimizer (``de`` or ``cmaes``), the generation count, evaluations,
+elapsed time, the history, the random generator's state, the release of the
+optimizer's library and the identity of the tuning (seed, settings, data
+fingerprint, DCFP, backend, ...). It is written to a temporary
 file in the same folder and moved over the old one with ``os.replace``, so a
 kill at any moment leaves the previous or the new generation, never a mix.
 Reading checks everything it can without the solver and raises
@@ -25,9 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lat_tuner.errors import CheckpointError
-from lat_tuner.search.scipy_de_state import SolverState
+from lat_tuner.search.state import SolverState
 
-FORMAT = 2  # 1: population, energies and rng only (could not resume exactly)
+# 1: population, energies and rng only (could not resume exactly); 2: DE only,
+# with "scipy_version" (still read, as DE); 3: "optimizer" and "library_version".
+FORMAT = 3
+OPTIMIZERS = ("de", "cmaes")
+_OPTIMIZER_NAMES = {"de": "differential evolution", "cmaes": "CMA-ES"}
 FILE_NAME = "checkpoint.npz"
 _SOLVER = "solver."
 _META_KEYS = (
@@ -39,8 +45,10 @@ _META_KEYS = (
     "identity",
     "solver_kinds",
     "rng_state",
-    "scipy_version",
+    "optimizer",
+    "library_version",
 )
+_FORMAT_2_KEYS = (*_META_KEYS[:-2], "scipy_version")
 
 
 class Generation(NamedTuple):
@@ -61,6 +69,7 @@ class CheckpointData(NamedTuple):
     elapsed_s: float
     history: list[Generation]
     identity: dict[str, Any]
+    optimizer: str = "de"  # one of OPTIMIZERS
 
 
 def _jsonable(value: object) -> object:
@@ -90,7 +99,8 @@ def write_checkpoint(path: Path, data: CheckpointData) -> None:
         "identity": data.identity,
         "solver_kinds": data.solver.kinds,
         "rng_state": data.solver.rng_state,
-        "scipy_version": data.solver.scipy_version,
+        "optimizer": data.optimizer,
+        "library_version": data.solver.library_version,
     }
     arrays = {f"{_SOLVER}{name}": array for name, array in data.solver.arrays.items()}
     arrays["meta"] = np.asarray(json.dumps(meta, default=_jsonable))
@@ -160,13 +170,21 @@ def read_checkpoint(path: Path) -> CheckpointData:
         raise CheckpointError(f"{where}: meta record is not JSON: {err}") from err
     if not isinstance(meta, dict):
         raise CheckpointError(f"{where}: meta record is not a JSON object")
-    missing = [k for k in _META_KEYS if k not in meta]
+    if meta.get("format") == 2:  # written before CMA-ES: always DE
+        missing = [k for k in _FORMAT_2_KEYS if k not in meta]
+        meta = {**meta, "optimizer": "de", "library_version": meta.get("scipy_version")}
+    else:
+        missing = [k for k in _META_KEYS if k not in meta]
     if missing:
         raise CheckpointError(f"{where} lacks {', '.join(missing)}")
-    if meta["format"] != FORMAT:
+    if meta["format"] not in (2, FORMAT):
         raise CheckpointError(
-            f"{where} has format {meta['format']!r}, this tuner reads format {FORMAT}: "
+            f"{where} has format {meta['format']!r}, this tuner reads formats 2 and {FORMAT}: "
             "start without --resume"
+        )
+    if meta["optimizer"] not in OPTIMIZERS:
+        raise CheckpointError(
+            f"{where}: optimizer is {meta['optimizer']!r}, not one of {', '.join(OPTIMIZERS)}"
         )
     generation = _count(meta, "generation", where, 1)
     evaluations = _count(meta, "evaluations", where, 0)
@@ -188,8 +206,26 @@ def read_checkpoint(path: Path) -> CheckpointData:
             f"{where}: solver arrays ({', '.join(sorted(solver_arrays))}) and their kinds "
             f"({', '.join(sorted(kinds))}) differ"
         )
-    state = SolverState(solver_arrays, kinds, meta["rng_state"], str(meta["scipy_version"]))
-    return CheckpointData(state, generation, evaluations, float(elapsed), history, meta["identity"])
+    state = SolverState(solver_arrays, kinds, meta["rng_state"], str(meta["library_version"]))
+    return CheckpointData(
+        state,
+        generation,
+        evaluations,
+        float(elapsed),
+        history,
+        meta["identity"],
+        meta["optimizer"],
+    )
+
+
+def check_optimizer(data: CheckpointData, optimizer: str, path: Path) -> None:
+    """Refuse a checkpoint written by the other optimizer."""
+    if data.optimizer != optimizer:
+        raise CheckpointError(
+            f"checkpoint {path} is of a {_OPTIMIZER_NAMES[data.optimizer]} search "
+            f"(--optimizer {data.optimizer}), this run is --optimizer {optimizer}: "
+            "start without --resume or use another --out"
+        )
 
 
 def check_identity(data: CheckpointData, identity: dict[str, Any], path: Path) -> None:

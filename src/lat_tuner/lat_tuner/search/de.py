@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,30 +26,24 @@ from lat_tuner.search.checkpoint import (
     CheckpointData,
     Generation,
     check_identity,
+    check_optimizer,
     read_checkpoint,
     write_checkpoint,
 )
-from lat_tuner.search.settings import DESettings
+from lat_tuner.search.outcome import SearchOutcome
+from lat_tuner.search.settings import CMAESSettings, DESettings
 
 Objective = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 OnGeneration = Callable[[Generation, NDArray[np.float64]], None]
 
 
-class DEOutcome(NamedTuple):
-    variables: NDArray[np.float64]
-    cost: float
-    generations: int
-    evaluations: int
-    converged: bool
-    message: str
-    history: list[Generation]
-    elapsed_s: float
+DEOutcome = SearchOutcome  # its name before CMA-ES came beside DE
 
 
 def search_identity(
     bounds: Sequence[tuple[float, float]],
     x0: NDArray[np.float64],
-    settings: DESettings,
+    settings: DESettings | CMAESSettings,
     identity: dict[str, Any] | None,
 ) -> dict[str, Any]:
     """What a checkpoint must match to be resumed: settings (seed included), box,
@@ -66,6 +60,7 @@ def _resumable(
     checkpoint: Path, solver: scipy_de_state.Solver, identity: dict[str, Any]
 ) -> CheckpointData:
     data = read_checkpoint(checkpoint)
+    check_optimizer(data, "de", checkpoint)
     check_identity(data, identity, checkpoint)
     scipy_de_state.restore(solver, data.solver, str(checkpoint))
     return data

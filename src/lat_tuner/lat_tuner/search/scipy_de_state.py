@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import scipy
@@ -34,6 +34,7 @@ from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
 from lat_tuner.errors import CheckpointError, SolverVersionError, TunerError
 from lat_tuner.search.settings import DESettings
+from lat_tuner.search.state import SolverState
 
 SCIPY_VERSION = "1.17.1"
 Solver = DifferentialEvolutionSolver  # for type hints outside this module
@@ -92,20 +93,6 @@ NOT_SAVED: dict[str, str] = {
 
 KNOWN = STATE.keys() | CONFIGURATION.keys() | NOT_SAVED.keys()
 _RNG = "random_number_generator"
-
-
-class SolverState(NamedTuple):
-    """A solver's saved attributes as plain arrays (what goes into the checkpoint).
-
-    ``arrays``: attribute -> array; ``kinds``: attribute -> how to turn the
-    array back into the attribute's type (``array``, ``scalar``, ``tuple``,
-    ``list``, ``none``); ``rng_state``: the generator's ``bit_generator.state``.
-    """
-
-    arrays: dict[str, NDArray[Any]]
-    kinds: dict[str, str]
-    rng_state: dict[str, Any]
-    scipy_version: str
 
 
 def check_scipy_version() -> None:
@@ -284,9 +271,9 @@ def restore(solver: Solver, state: SolverState, source: str) -> None:
     :class:`CheckpointError` and leaves ``solver`` as it was.
     """
     where = f"checkpoint {source}"
-    if state.scipy_version != scipy.__version__:
+    if state.library_version != scipy.__version__:
         raise CheckpointError(
-            f"{where} was written with scipy {state.scipy_version}, this is scipy "
+            f"{where} was written with scipy {state.library_version}, this is scipy "
             f"{scipy.__version__}: its solver state does not carry over; start without --resume"
         )
     attributes = vars(solver)

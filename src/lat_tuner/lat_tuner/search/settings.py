@@ -1,13 +1,16 @@
-"""Settings of the differential evolution search (scipy's names and meaning).
+"""Settings of the two searches: differential evolution (scipy's names and
+meaning) and CMA-ES (the ``cmaes`` package).
 
-One frozen value, validated when made: a bad setting is refused before any
-candidate is evaluated, with the valid range in the message.
+Each is one frozen value, validated when made: a bad setting is refused before
+any candidate is evaluated, with the valid range in the message. ``optimizer``
+(a class attribute, not a field) names the search a settings value is for.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 from lat_tuner.errors import SettingsError
 
@@ -26,6 +29,17 @@ STRATEGIES = (
     "best2bin",
 )
 INITS = ("latinhypercube", "random", "sobol", "halton")
+OPTIMIZERS = ("de", "cmaes")
+METHODS = {  # what each optimizer is, as the report says it
+    "de": (
+        "differential evolution: scipy's DifferentialEvolutionSolver stepped a "
+        "generation at a time (vectorized, deferred updating, no polish)"
+    ),
+    "cmaes": (
+        "CMA-ES: cmaes.CMA asked for a whole population per generation, evaluated at once, "
+        "with the box as its bounds; the result is the best candidate evaluated"
+    ),
+}
 
 
 def _is_int(value: object) -> bool:
@@ -51,6 +65,8 @@ class DESettings:
     objective. No gradient polish: the search ends with the best member.
     """
 
+    optimizer: ClassVar[str] = "de"
+
     seed: int = 0
     popsize: int = 15
     maxiter: int = 100
@@ -62,16 +78,9 @@ class DESettings:
     init: str = "latinhypercube"
 
     def __post_init__(self) -> None:
-        if not _is_int(self.seed) or self.seed < 0:
-            raise SettingsError(f"seed must be an integer >= 0, got {self.seed!r}")
+        _check_common(self)
         if not _is_int(self.popsize) or self.popsize < 1:
             raise SettingsError(f"popsize must be an integer >= 1, got {self.popsize!r}")
-        if not _is_int(self.maxiter) or self.maxiter < 1:
-            raise SettingsError(f"maxiter must be an integer >= 1, got {self.maxiter!r}")
-        for name in ("tol", "atol"):
-            value = getattr(self, name)
-            if not _is_real(value) or value < 0:
-                raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}")
         if self.strategy not in STRATEGIES:
             raise SettingsError(f"strategy {self.strategy!r} is not one of {', '.join(STRATEGIES)}")
         mutation = self.mutation
@@ -97,3 +106,61 @@ class DESettings:
             )
         if self.init not in INITS:
             raise SettingsError(f"init {self.init!r} is not one of {', '.join(INITS)}")
+
+
+def _check_common(settings: DESettings | CMAESSettings) -> None:
+    """seed, maxiter, tol and atol: the same meaning and range for both searches."""
+    if not _is_int(settings.seed) or settings.seed < 0:
+        raise SettingsError(f"seed must be an integer >= 0, got {settings.seed!r}")
+    if not _is_int(settings.maxiter) or settings.maxiter < 1:
+        raise SettingsError(f"maxiter must be an integer >= 1, got {settings.maxiter!r}")
+    for name in ("tol", "atol"):
+        value = getattr(settings, name)
+        if not _is_real(value) or value < 0:
+            raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+CMAES_SEED_LIMIT = 2**32  # cmaes seeds numpy's RandomState: 0 <= seed < 2**32
+
+
+@dataclass(frozen=True)
+class CMAESSettings:
+    """CMA-ES settings (``cmaes.CMA`` over the box, the box as its bounds).
+
+    ``popsize``: population = popsize x the number of search variables (5),
+    as for DE; None: cmaes's default 4 + floor(3 ln 5) = 8. ``maxiter``:
+    generations at most. ``tol``, ``atol``: stop when the standard deviation
+    of a generation's costs is <= atol + tol * |mean cost| (DE's rule), or
+    when cmaes's own ``should_stop`` says so. ``sigma0``: the initial step
+    size as a share of each variable's range (the initial covariance is the
+    box's widths squared, so 0.2 is 3.2 decades of a weight and 0.1 of beta).
+    ``seed``: of cmaes's random generator (numpy ``RandomState``), in
+    [0, 2**32). The search starts with its mean at the start point (the DCFP,
+    beta = 1) and ends with the best candidate it evaluated.
+    """
+
+    optimizer: ClassVar[str] = "cmaes"
+
+    seed: int = 0
+    popsize: int | None = None
+    maxiter: int = 100
+    tol: float = 0.01
+    atol: float = 0.0
+    sigma0: float = 0.2
+
+    def __post_init__(self) -> None:
+        _check_common(self)
+        if self.seed >= CMAES_SEED_LIMIT:
+            raise SettingsError(
+                f"seed must be < 2**32 for CMA-ES (numpy RandomState), got {self.seed!r}"
+            )
+        if self.popsize is not None and (not _is_int(self.popsize) or self.popsize < 1):
+            raise SettingsError(f"popsize must be an integer >= 1, got {self.popsize!r}")
+        if not _is_real(self.sigma0) or not 0 < self.sigma0 <= 1:
+            raise SettingsError(f"sigma0 must be a number in (0, 1], got {self.sigma0!r}")
+        object.__setattr__(self, "sigma0", float(self.sigma0))
+        for name in ("tol", "atol"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+
+SearchSettings = DESettings | CMAESSettings
