@@ -69,10 +69,13 @@ def check_resume_cmaes(
 
 
 def _spread_converged(costs: NDArray[np.float64], settings: CMAESSettings) -> tuple[bool, float]:
-    """DE's rule on one generation: std <= atol + tol |mean|; and tol / (std / |mean|)."""
+    """DE's rule on one generation: std <= atol + tol |mean|; and tol / (std / |mean|).
+
+    A generation with a diverged candidate (the largest float: its mean and
+    spread overflow to inf) has not converged, though inf <= inf."""
     with np.errstate(over="ignore", invalid="ignore"):
         mean, spread = float(np.mean(costs)), float(np.std(costs))
-        converged = spread <= settings.atol + settings.tol * abs(mean)
+        converged = math.isfinite(spread) and spread <= settings.atol + settings.tol * abs(mean)
         relative = spread / abs(mean) if mean != 0 else math.inf
         convergence = settings.tol / (relative + np.finfo(float).eps)
     return bool(converged), float(convergence)

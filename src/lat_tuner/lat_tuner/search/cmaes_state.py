@@ -55,7 +55,7 @@ STATE: dict[str, str] = {
     "_rng": "the numpy RandomState, saved as get_state(legacy=False)",
     "_funhist_values": (
         "best and worst costs of the last generations, (2 funhist_term,), for should_stop; "
-        "allocated uninitialised, filled by tell"
+        "NaN until tell fills an entry (make_run sets np.empty's leftovers to NaN)"
     ),
     "_Emean": "learning-rate adaptation: moving average of the mean's steps (unused here)",
     "_ESigma": "learning-rate adaptation: moving average of the covariance's steps (unused)",
@@ -156,6 +156,9 @@ def make_run(
         )
     except (AssertionError, ValueError) as err:  # cmaes checks its arguments with assert
         raise TunerError(f"CMA-ES refused its arguments: {err or 'invalid argument'}") from err
+    # np.empty's leftover bytes, made NaN so that the state (and the checkpoint) is a
+    # function of the settings alone; should_stop reads an entry only after tell wrote it.
+    optimizer._funhist_values.fill(np.nan)
     return CMAESRun(
         optimizer,
         np.empty((0, n)),
@@ -290,7 +293,7 @@ def _check_value(name: str, value: object, fresh: CMA) -> str | None:
         return _vector(value, (n, n))
     if name in ("_B", "_D"):
         return None if value is None else _vector(value, (n, n) if name == "_B" else (n,))
-    if name == "_funhist_values":  # allocated with np.empty: unset entries may be anything
+    if name == "_funhist_values":  # NaN: not written by tell yet
         return _vector(value, fresh._funhist_values.shape, finite=False)
     if name == "_Emean":
         return _vector(value, (n, 1))
