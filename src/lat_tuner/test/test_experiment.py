@@ -6,7 +6,9 @@ from lat_sim.closed_loop.evaluators import evaluate
 from lat_tuner.data import TuningData
 from lat_tuner.experiment import (
     FACTOR_RANGE,
+    comparison_markdown,
     deviations_markdown,
+    evaluations_to_reach,
     generate_dcfps,
     neutral_weights,
     run_experiment,
@@ -14,7 +16,7 @@ from lat_tuner.experiment import (
 )
 from lat_tuner.neutral import deviations
 from lat_tuner.paper_sets import paper_dcfp
-from lat_tuner.search import DESettings
+from lat_tuner.search import CMAESSettings, DESettings, Generation
 from lat_tuner.search.problem import scaled_like
 
 SETTINGS = DESettings(seed=1, popsize=1, maxiter=2)
@@ -88,3 +90,34 @@ def test_outcomes_hold_the_test_deviations_of_both_planners(small_data: tuple) -
     table = deviations_markdown([outcome])
     assert "| paper | 0.119 | 0.00586 | 0.000591 | 0.00133 |" in table
     assert f"| A | {expected.mean_abs[0]:.3g} ({before.mean_abs[0]:.3g}) |" in table
+
+
+def test_several_optimizers_tune_every_set_in_turn(small_data: tuple) -> None:
+    train, test = small_data
+    data = TuningData(train, test, "memory", "given")
+    cmaes = CMAESSettings(seed=1, popsize=1, maxiter=2)
+    sets = [("A", paper_dcfp("A")), ("C", paper_dcfp("C"))]
+    outcomes = run_experiment(data, sets, [SETTINGS, cmaes])
+    assert [(o.name, o.optimizer) for o in outcomes] == [
+        ("A", "de"),
+        ("A", "cmaes"),
+        ("C", "de"),
+        ("C", "cmaes"),
+    ]
+    assert outcomes[1].result.settings == cmaes
+    table = table_markdown(outcomes)
+    assert "| A | de |" in table and "| A | cmaes |" in table
+    assert "Mean relative change on test, cmaes:" in table
+    comparison = comparison_markdown(outcomes)
+    assert comparison.count("\n| A |") == 1 and "evaluations to 0.5 %, cmaes" in comparison
+
+
+def _history(best: list[float], per_generation: int) -> list[Generation]:
+    return [Generation(i + 1, b, b, per_generation * (i + 1), 1.0, 0.0) for i, b in enumerate(best)]
+
+
+def test_evaluations_to_reach_count_until_the_best_is_within_the_target() -> None:
+    history = _history([10.0, 8.0, 5.0, 5.0], 7)
+    assert evaluations_to_reach(history, 8.0) == 14
+    assert evaluations_to_reach(history, 5.01) == 21
+    assert evaluations_to_reach(history, 4.0) is None

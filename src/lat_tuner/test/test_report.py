@@ -21,7 +21,7 @@ from lat_tuner.report import (
     write_outputs,
     write_params_file,
 )
-from lat_tuner.search import DESettings
+from lat_tuner.search import CMAESSettings, DESettings
 from lat_tuner.search.problem import scaled_like
 from lat_tuner.tune import TuneResult, tune
 
@@ -96,3 +96,23 @@ def test_the_outputs_are_written_and_the_markdown_tells_the_run(
     assert "3 generations, 40 candidate evaluations" in text and "seed 4" in text
     write_markdown(tmp_path / "again.md", report)
     assert (tmp_path / "again.md").read_text() == text
+
+
+def test_the_report_names_the_optimizer_and_its_evaluations(
+    tmp_path: Path, tuned: tuple, small_data: tuple
+) -> None:
+    result, data = tuned
+    de = write_outputs(tmp_path / "de", result, data, plots=False)
+    assert de["optimizer"]["name"] == "de" and de["optimizer"]["evaluations"] == 40
+    assert de["optimizer"]["method"].startswith("differential evolution")
+    train = small_data[0]
+    dcfp = paper_dcfp("C")
+    settings = CMAESSettings(seed=4, popsize=1, maxiter=2, tol=0.0)
+    cmaes = tune(train, dcfp, settings, InProcessBackend(train, dcfp))
+    report = write_outputs(tmp_path / "cmaes", cmaes, data, plots=False)
+    assert report["optimizer"]["name"] == "cmaes" and report["optimizer"]["evaluations"] == 10
+    assert report["optimizer"]["method"].startswith("CMA-ES")
+    assert report["optimizer"]["settings"]["sigma0"] == settings.sigma0
+    assert [g["evaluations"] for g in report["history"]] == [5, 10]
+    text = (tmp_path / "cmaes" / "report.md").read_text()
+    assert "cmaes: 2 generations, 10 candidate evaluations" in text

@@ -9,7 +9,7 @@ from lat_sim.closed_loop.evaluators import evaluate_reference
 from lat_tuner.backends.base import InProcessBackend, ReferenceBackend
 from lat_tuner.errors import CheckpointError, TunerError
 from lat_tuner.paper_sets import paper_dcfp
-from lat_tuner.search import DESettings
+from lat_tuner.search import CMAESSettings, DESettings
 from lat_tuner.search.problem import initial_variables
 from lat_tuner.tune import check_checkpoint, tune
 
@@ -122,3 +122,59 @@ def test_tune_refuses_no_data_and_settings_of_another_type(small_data: tuple) ->
         tune([], dcfp, SETTINGS, backend)
     with pytest.raises(TunerError, match="must be a DESettings or CMAESSettings, got dict"):
         tune(train, dcfp, {"seed": 1}, backend)  # type: ignore[arg-type]
+
+
+CMAES = CMAESSettings(seed=3, popsize=1, maxiter=3, tol=0.0)
+
+
+def test_cmaes_tunes_through_the_callers_backend_a_population_at_once(small_data: tuple) -> None:
+    train, _ = small_data
+    dcfp = paper_dcfp("A")
+    backend = CountingBackend(train, dcfp)
+    result = tune(train, dcfp, CMAES, backend)
+    assert backend.populations == [5] * 3  # one call per generation, popsize 1 x 5
+    assert result.settings == CMAES and result.settings.optimizer == "cmaes"
+    assert result.outcome.generations == 3 and result.outcome.evaluations == 15
+    assert result.tuned_cfp.w_curvature_accel == 1.0
+    cost = evaluate_reference(train, result.tuned_cfp, dcfp).total_cost
+    assert cost == pytest.approx(result.outcome.cost, rel=1e-6)
+
+
+def test_cmaes_evaluates_on_the_reference_backend_too(small_data: tuple) -> None:
+    train, _ = small_data
+    dcfp = paper_dcfp("B")
+    settings = CMAESSettings(seed=2, popsize=1, maxiter=1)
+    fast = tune(train[:1], dcfp, settings, InProcessBackend(train[:1], dcfp))
+    reference = tune(train[:1], dcfp, settings, ReferenceBackend(train[:1], dcfp))
+    np.testing.assert_array_equal(reference.outcome.variables, fast.outcome.variables)
+    assert reference.outcome.cost == pytest.approx(fast.outcome.cost, rel=1e-6)
+
+
+def test_a_stopped_cmaes_tuning_resumes_and_a_de_checkpoint_is_refused(
+    tmp_path: Path, small_data: tuple
+) -> None:
+    train, _ = small_data
+    dcfp = paper_dcfp("D")
+    backend = InProcessBackend(train, dcfp)
+    settings = CMAESSettings(seed=5, maxiter=6, tol=0.0)
+    full = tune(train, dcfp, settings, backend)
+    path = tmp_path / "checkpoint.npz"
+
+    def stop_after_two(record: object, best: object) -> None:
+        if record.generation == 2:  # type: ignore[attr-defined]
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune(train, dcfp, settings, backend, on_generation=stop_after_two, checkpoint=path)
+    check_checkpoint(path, train, dcfp, settings, "inprocess")
+    with pytest.raises(CheckpointError, match=r"is of a CMA-ES search \(--optimizer cmaes\)"):
+        check_checkpoint(path, train, dcfp, SETTINGS, "inprocess")
+    resumed = tune(train, dcfp, settings, backend, checkpoint=path, resume=True)
+    np.testing.assert_array_equal(resumed.outcome.variables, full.outcome.variables)
+    assert [g.mean_cost for g in resumed.outcome.history] == [
+        g.mean_cost for g in full.outcome.history
+    ]
+    de_path = tmp_path / "de.npz"
+    tune(train, dcfp, SETTINGS, backend, checkpoint=de_path)
+    with pytest.raises(CheckpointError, match=r"differential evolution search \(--optimizer de\)"):
+        tune(train, dcfp, settings, backend, checkpoint=de_path, resume=True)
