@@ -10,10 +10,11 @@ from lat_tuner.cli.arguments import (
     add_search_arguments,
     dcfp_argument,
     mutation_argument,
+    optimizers_argument,
     search_settings,
 )
 from lat_tuner.paper_sets import paper_dcfp
-from lat_tuner.search import DESettings
+from lat_tuner.search import CMAESSettings, DESettings
 
 
 def test_dcfp_is_a_paper_set_or_five_weights() -> None:
@@ -39,3 +40,21 @@ def test_the_defaults_of_the_options_are_the_settings_defaults() -> None:
     args = parser.parse_args([])
     assert search_settings(args) == DESettings()
     assert (args.backend, args.scheduler, args.workers) == ("inprocess", None, None)
+
+
+def test_optimizers_are_one_or_both_names() -> None:
+    assert optimizers_argument("de") == ["de"]
+    assert optimizers_argument(" CMAES,de") == ["cmaes", "de"]
+    with pytest.raises(argparse.ArgumentTypeError, match="'ga' is not an optimizer"):
+        optimizers_argument("de,ga")
+
+
+def test_the_cmaes_defaults_of_the_options_are_its_settings_defaults() -> None:
+    parser = argparse.ArgumentParser()
+    add_search_arguments(parser)
+    assert search_settings(parser.parse_args(["--optimizer", "cmaes"])) == CMAESSettings()
+    several = argparse.ArgumentParser()
+    add_search_arguments(several, several=True)
+    args = several.parse_args(["--optimizer", "de,cmaes"])
+    assert search_settings(args, "de") == DESettings()
+    assert search_settings(args, "cmaes") == CMAESSettings()

@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 from lat_tuner.cli import experiment as experiment_cli
 from lat_tuner.cli.experiment import parse_sets
+from lat_tuner.search import CMAESSettings, DESettings
 
 Calls = dict[str, list[dict[str, object]]]
 
@@ -155,6 +156,14 @@ def test_backend_options_reach_the_backend_constructors(
         ({"popsize": "0"}, "popsize must be an integer >= 1, got 0"),
         ({"strategy": "best9"}, "argument --strategy: invalid choice: 'best9'"),
         ({"workers": "2"}, "--workers is for the dask and ros backends, not inprocess"),
+        ({"optimizer": "de,pso"}, "argument --optimizer: 'pso' is not an optimizer"),
+        ({"optimizer": "de,de"}, "argument --optimizer: an optimizer is named twice"),
+        (
+            {"optimizer": "cmaes", "strategy": "best2bin"},
+            "--strategy is an option of differential evolution (--optimizer de): it has no "
+            "meaning for --optimizer cmaes",
+        ),
+        ({"sigma0": "0.3"}, "--sigma0 is an option of CMA-ES (--optimizer cmaes)"),
     ],
 )
 def test_bad_input_is_one_line_on_stderr(
@@ -170,3 +179,34 @@ def test_bad_input_is_one_line_on_stderr(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("lat_tuner experiment: error: ")
     assert message in err
+
+
+def test_optimizer_runs_each_named_optimizer_on_every_set(
+    prepared: Path, tmp_path: Path, spies: dict[str, Spy], capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "o"
+    options = {"sets": "A,B", "optimizer": "de,cmaes", "strategy": "rand1bin", "sigma0": "0.1"}
+    assert experiment_cli.main(_args(prepared, out, **options)) == 0
+    ((args, _),) = spies["run_experiment"].calls
+    de, cmaes = args[2]
+    assert isinstance(de, DESettings) and de.strategy == "rand1bin"  # each gets its own options
+    assert isinstance(cmaes, CMAESSettings) and cmaes.sigma0 == 0.1 and cmaes.maxiter == 2
+    summary = json.loads((out / "experiment.json").read_text())
+    assert summary["optimizers"] == ["de", "cmaes"]
+    assert summary["settings"]["cmaes"]["sigma0"] == 0.1
+    rows = [(r["set"], r["optimizer"]) for r in summary["sets"]]
+    assert rows == [("A", "de"), ("A", "cmaes"), ("B", "de"), ("B", "cmaes")]
+    for record in summary["sets"]:
+        assert record["evaluations"] == record["history"][-1]["evaluations"] > 0
+        assert record["best_train_cost"] == record["history"][-1]["best_cost"]
+    printed = capsys.readouterr().out
+    assert "| A | cmaes |" in printed and "evaluations to 0.5 %, de" in printed
+
+
+def test_the_default_optimizer_is_de_alone(
+    prepared: Path, tmp_path: Path, spies: dict[str, Spy], capsys: pytest.CaptureFixture
+) -> None:
+    experiment_cli.main(_args(prepared, tmp_path / "o"))
+    ((args, _),) = spies["run_experiment"].calls
+    assert [type(s) for s in args[2]] == [DESettings]
+    assert "evaluations to 0.5 %" not in capsys.readouterr().out

@@ -15,6 +15,7 @@ from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.section import load_sections, save_section
 from lat_tuner.cli import tune as tune_cli
 from lat_tuner.paper_sets import paper_dcfp
+from lat_tuner.search import CMAESSettings, DESettings
 from lat_tuner.search.checkpoint import read_checkpoint
 
 Calls = dict[str, list[dict[str, object]]]
@@ -121,6 +122,60 @@ def test_each_search_option_reaches_the_settings(
     assert getattr(args[2], field) == value
     saved = _report(out)["optimizer"]["settings"][field]
     assert saved == (list(value) if isinstance(value, tuple) else value)
+
+
+@pytest.mark.parametrize(
+    ("option", "text", "field", "value"),
+    [
+        ("seed", "5", "seed", 5),
+        ("maxiter", "3", "maxiter", 3),
+        ("popsize", "2", "popsize", 2),
+        ("tol", "0.25", "tol", 0.25),
+        ("atol", "0.5", "atol", 0.5),
+        ("sigma0", "0.05", "sigma0", 0.05),
+    ],
+)
+def test_each_cmaes_option_reaches_the_settings(
+    prepared: Path,
+    tmp_path: Path,
+    spies: dict[str, Spy],
+    option: str,
+    text: str,
+    field: str,
+    value: object,
+) -> None:
+    out = tmp_path / "out"
+    assert tune_cli.main(_args(prepared, out, optimizer="cmaes", **{option: text})) == 0
+    ((args, _),) = spies["tune"].calls
+    assert isinstance(args[2], CMAESSettings) and getattr(args[2], field) == value
+    assert _report(out)["optimizer"]["settings"][field] == value
+
+
+def test_optimizer_chooses_the_search_and_the_report_names_it(
+    prepared: Path, tmp_path: Path, spies: dict[str, Spy]
+) -> None:
+    tune_cli.main(_args(prepared, tmp_path / "de", popsize=None))
+    tune_cli.main(_args(prepared, tmp_path / "cmaes", optimizer="cmaes", popsize=None))
+    de, cmaes = (args[2] for args, _ in spies["tune"].calls)
+    assert de == DESettings(maxiter=2) and cmaes == CMAESSettings(maxiter=2)
+    for name, evaluations in (("de", 3 * 75), ("cmaes", 2 * 8)):  # DE: + the initial one
+        report = _report(tmp_path / name)
+        assert report["optimizer"]["name"] == name
+        assert report["optimizer"]["evaluations"] == evaluations
+        assert report["history"][-1]["evaluations"] == evaluations
+
+
+def test_a_checkpoint_of_the_other_optimizer_is_refused(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "o"
+    tune_cli.main(_args(prepared, out))
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as info:
+        tune_cli.main([*_args(prepared, out, optimizer="cmaes"), "--resume"])
+    assert info.value.code == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is of a differential evolution search (--optimizer de)" in err
 
 
 def test_seed_also_draws_the_split(prepared: Path, tmp_path: Path, spies: dict[str, Spy]) -> None:
@@ -236,6 +291,8 @@ def test_quiet_silences_the_progress_bar(
     assert "DE" in capsys.readouterr().err
     tune_cli.main(_args(prepared, tmp_path / "b"))
     assert capsys.readouterr().err == ""
+    tune_cli.main(_args(prepared, tmp_path / "c", quiet=None, optimizer="cmaes"))
+    assert "CMA-ES" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -257,6 +314,30 @@ def test_quiet_silences_the_progress_bar(
         ({"test_fraction": "0.3"}, "is already split into train/ and test/", 1),
         ({"data": "/nonexistent/dir"}, "/nonexistent/dir: no such file or directory", 1),
         ({"resume": ""}, "no checkpoint to resume from: ", 1),
+        ({"optimizer": "pso"}, "argument --optimizer: invalid choice: 'pso'", 2),
+        *(
+            (
+                {"optimizer": "cmaes", option: text},
+                f"--{option} is an option of differential evolution (--optimizer de): "
+                "it has no meaning for --optimizer cmaes",
+                2,
+            )
+            for option, text in (
+                ("strategy", "best1bin"),
+                ("mutation", "0.5"),
+                ("recombination", "0.7"),
+                ("init", "sobol"),
+            )
+        ),
+        (
+            {"sigma0": "0.1"},
+            "--sigma0 is an option of CMA-ES (--optimizer cmaes): it has no meaning for "
+            "--optimizer de",
+            2,
+        ),
+        ({"optimizer": "cmaes", "sigma0": "0"}, "sigma0 must be a number in (0, 1], got 0.0", 2),
+        ({"optimizer": "cmaes", "seed": str(2**32)}, "seed must be < 2**32 for CMA-ES", 2),
+        ({"optimizer": "cmaes", "popsize": "0"}, "popsize must be an integer >= 1, got 0", 2),
     ],
 )
 def test_bad_input_is_one_line_on_stderr(
@@ -322,18 +403,20 @@ def _without_time(report: dict) -> dict:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("optimizer", ["de", "cmaes"])
 def test_a_sigkilled_tuning_resumes_to_the_uninterrupted_result(
-    prepared: Path, tmp_path: Path
+    prepared: Path, tmp_path: Path, optimizer: str
 ) -> None:
-    """The measured bug: killed once checkpoint.npz held generation 4, the resumed
-    run's train J was 1109.3 against 1210.1 uninterrupted."""
+    """The measured bug (DE): killed once checkpoint.npz held generation 4, the
+    resumed run's train J was 1109.3 against 1210.1 uninterrupted."""
     executable = _installed_tune()
     maxiter, kill_at = 30, 4
 
     def command(out: Path) -> list[str]:
+        options = {"dcfp": "B", "seed": "7", "maxiter": str(maxiter), "popsize": "4"}
         return [
             str(executable),
-            *_args(prepared, out, dcfp="B", seed="7", maxiter=str(maxiter), popsize="4"),
+            *_args(prepared, out, optimizer=optimizer, **options),
             "--tol",
             "0",
         ]

@@ -1,11 +1,11 @@
-"""DESettings: frozen, validated when made, messages that state the valid range."""
+"""DESettings and CMAESSettings: frozen, validated when made, messages that state the valid range."""
 
 import dataclasses
 import re
 
 import pytest
 from lat_tuner.errors import SettingsError, TunerError
-from lat_tuner.search import INITS, STRATEGIES, DESettings
+from lat_tuner.search import INITS, STRATEGIES, CMAESSettings, DESettings
 
 
 def test_defaults_are_scipys() -> None:
@@ -58,3 +58,33 @@ def test_every_strategy_and_init_is_accepted() -> None:
         assert DESettings(strategy=strategy).strategy == strategy
     for init in INITS:
         assert DESettings(init=init).init == init
+
+
+def test_each_settings_type_names_its_optimizer_outside_its_fields() -> None:
+    assert (DESettings.optimizer, CMAESSettings.optimizer) == ("de", "cmaes")
+    assert "optimizer" not in dataclasses.asdict(CMAESSettings())  # not in the identity
+    s = CMAESSettings()
+    assert (s.seed, s.popsize, s.maxiter, s.tol, s.atol, s.sigma0) == (0, None, 100, 0.01, 0.0, 0.2)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.sigma0 = 0.3  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("seed", -1, "seed must be an integer >= 0, got -1"),
+        ("seed", 2**32, "seed must be < 2**32 for CMA-ES (numpy RandomState), got 4294967296"),
+        ("popsize", 0, "popsize must be an integer >= 1, got 0"),
+        ("popsize", 2.0, "popsize must be an integer >= 1, got 2.0"),
+        ("maxiter", 0, "maxiter must be an integer >= 1, got 0"),
+        ("tol", -1.0, "tol must be a finite number >= 0, got -1.0"),
+        ("sigma0", 0.0, "sigma0 must be a number in (0, 1], got 0.0"),
+        ("sigma0", 1.5, "sigma0 must be a number in (0, 1], got 1.5"),
+        ("sigma0", float("nan"), "sigma0 must be a number in (0, 1], got nan"),
+    ],
+)
+def test_a_bad_cmaes_setting_is_refused_with_its_valid_range(
+    field: str, value: object, message: str
+) -> None:
+    with pytest.raises(SettingsError, match=re.escape(message)):
+        CMAESSettings(**{field: value})
