@@ -1,4 +1,4 @@
-"""DESettings and CMAESSettings: frozen, validated when made, messages that state the valid range."""
+"""DESettings and CMAESSettings: frozen, validated when made, messages with the valid range."""
 
 import dataclasses
 import re
