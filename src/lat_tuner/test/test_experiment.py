@@ -72,9 +72,9 @@ def test_the_table_holds_each_set_and_the_papers_change(small_data: tuple) -> No
     rows = [line for line in table.splitlines() if line.startswith("| A |")]
     assert len(rows) == 1 and "-9.18 %" in rows[0]  # the paper's change for A beside ours
     generated = next(line for line in table.splitlines() if line.startswith("| G1 |"))
-    assert generated.count("|") == 13  # 12 columns, no paper value for a generated set
+    assert generated.count("|") == 15  # 14 columns, no paper value for a generated set
     mean = np.mean([o.relative_change for o in outcomes])
-    assert f"Mean relative change on test: {100 * mean:+.2f} %" in table
+    assert f"Mean relative change on test, de: {100 * mean:+.2f} %" in table
 
 
 def test_outcomes_hold_the_test_deviations_of_both_planners(small_data: tuple) -> None:
