@@ -160,16 +160,18 @@ def comparison_markdown(outcomes: Sequence[SetOutcome], within: float = WITHIN) 
     head = (
         "| set | "
         + " | ".join(f"test J, {name}" for name in optimizers)
-        + " | best train J | "
+        + " | "
+        + " | ".join(f"train J, {name}" for name in optimizers)
+        + " | "
         + " | ".join(f"evaluations to {100 * within:g} %, {name}" for name in optimizers)
         + " |"
     )
-    lines = [head, "|" + "---|" * (2 + 2 * len(optimizers))]
+    lines = [head, "|" + "---|" * (1 + 3 * len(optimizers))]
     for set_name, runs in by_set.items():
         best = min(r.result.outcome.cost for r in runs.values())
         target = best + within * abs(best)
         cells = [f"{runs[n].test_tuned_planner:.2f}" if n in runs else "" for n in optimizers]
-        cells.append(f"{best:.2f}")
+        cells += [f"{runs[n].result.outcome.cost:.2f}" if n in runs else "" for n in optimizers]
         for n in optimizers:
             if n not in runs:
                 cells.append("")
@@ -182,16 +184,23 @@ def comparison_markdown(outcomes: Sequence[SetOutcome], within: float = WITHIN) 
         lines.append(f"| {set_name} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        f"Evaluations: candidates evaluated until the best train J (the search's own cost, "
-        f"eq. 10) was within {100 * within:g} % of the lower of the optimizers' final best "
-        "train J for the set; 'not reached' gives the evaluations of the whole run.",
+        "Train J: the best train J each search found (its own cost, eq. 10, w_kappa_ddot = 1). "
+        f"Evaluations: candidates evaluated until that best train J was within "
+        f"{100 * within:g} % of the lower of the optimizers' final train J for the set; "
+        "'not reached' gives the evaluations of the whole run.",
     ]
     return "\n".join(lines)
 
 
+def _label(outcome: SetOutcome, several: bool) -> str:
+    return f"{outcome.name}, {outcome.optimizer}" if several else outcome.name
+
+
 def deviations_markdown(outcomes: Sequence[SetOutcome]) -> str:
     """Mean absolute deviations of d, theta, kappa, kappa_dot on test, tuned planner, beside
-    the paper's figures for its tuned planner."""
+    the paper's figures for its tuned planner (a row per set and optimizer)."""
+    optimizers = list(dict.fromkeys(o.optimizer for o in outcomes))
+    several = len(optimizers) > 1
     head = "| set | d, m | theta, rad | kappa, 1/m | kappa_dot, 1/(m s) |"
     lines = [
         "Mean absolute deviations on test, tuned planner (DCFP planner in brackets):",
@@ -208,9 +217,11 @@ def deviations_markdown(outcomes: Sequence[SetOutcome]) -> str:
                 strict=True,
             )
         )
-        lines.append(f"| {o.name} | " + " | ".join(cells) + " |")
-    if outcomes:
-        mean = np.mean([o.test_deviations_tuned_planner.mean_abs for o in outcomes], axis=0)
-        lines.append("| mean | " + " | ".join(f"{m:.3g}" for m in mean) + " |")
+        lines.append(f"| {_label(o, several)} | " + " | ".join(cells) + " |")
+    for optimizer in optimizers:
+        mine = [o for o in outcomes if o.optimizer == optimizer]
+        mean = np.mean([o.test_deviations_tuned_planner.mean_abs for o in mine], axis=0)
+        label = f"mean, {optimizer}" if several else "mean"
+        lines.append(f"| {label} | " + " | ".join(f"{m:.3g}" for m in mean) + " |")
     lines.append("| paper | " + " | ".join(f"{p:.3g}" for p in PAPER_MEAN_ABS_DEVIATIONS) + " |")
     return "\n".join(lines)

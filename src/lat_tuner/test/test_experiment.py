@@ -110,6 +110,9 @@ def test_several_optimizers_tune_every_set_in_turn(small_data: tuple) -> None:
     assert "Mean relative change on test, cmaes:" in table
     comparison = comparison_markdown(outcomes)
     assert comparison.count("\n| A |") == 1 and "evaluations to 0.5 %, cmaes" in comparison
+    assert "train J, de | train J, cmaes" in comparison
+    deviations = deviations_markdown(outcomes)
+    assert "| A, cmaes |" in deviations and "| mean, de |" in deviations
 
 
 def _history(best: list[float], per_generation: int) -> list[Generation]:
