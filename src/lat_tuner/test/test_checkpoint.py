@@ -160,3 +160,19 @@ def test_a_checkpoint_of_another_tuning_names_what_differs(
         match=re.escape(f"checkpoint {path} is of another tuning (differs in: seed, train_fing"),
     ):
         check_identity(read_checkpoint(path), other, path)
+
+
+def test_a_format_2_checkpoint_of_de_still_reads_as_de(
+    written: tuple[Path, CheckpointData],
+) -> None:
+    """Written before CMA-ES: no optimizer, the scipy release under scipy_version."""
+    path, data = written
+    version = data.solver.library_version
+    _rewrite(
+        path, {"format": 2, "optimizer": None, "library_version": None, "scipy_version": version}
+    )
+    back = read_checkpoint(path)
+    assert back.optimizer == "de" and back.solver.library_version == version
+    _rewrite(path, {"format": 3, "scipy_version": None, "optimizer": "pso", "library_version": "1"})
+    with pytest.raises(CheckpointError, match="optimizer is 'pso', not one of de, cmaes"):
+        read_checkpoint(path)
