@@ -45,7 +45,7 @@ from lat_sim.errors import SimError
 from lat_tuner.backends.base import make_backend
 from lat_tuner.data import raw_bags
 from lat_tuner.errors import TunerError
-from lat_tuner.search import DESettings
+from lat_tuner.search import SearchSettings
 from lat_tuner.tune import tune
 
 # Rows of two grids are the same time if they differ by less than this (s).
@@ -215,7 +215,7 @@ def run_cell(
     horizon_steps: int,
     sample_time_s: float,
     dcfp: DesiredCostFunctionParameters,
-    settings: DESettings,
+    settings: SearchSettings,
 ) -> CellOutcome:
     """Tune on the cell's train windows, judge on its test windows."""
     by_name = data.sections[sample_time_s]

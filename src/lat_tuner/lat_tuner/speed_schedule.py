@@ -41,7 +41,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from lat_tuner.backends.base import InProcessBackend
 from lat_tuner.errors import TunerError
-from lat_tuner.search import DEOutcome, DESettings, run_de
+from lat_tuner.search import (
+    DESettings,
+    SearchOutcome,
+    SearchSettings,
+    run_de,
+)
 from lat_tuner.search.problem import DECAY_BOUNDS, LOG10_WEIGHT_BOUNDS
 from lat_tuner.tune import tune
 
@@ -98,7 +103,7 @@ def schedule_variables(cfp: CostFunctionParameters, breakpoints: int) -> NDArray
 
 class ScheduleResult(NamedTuple):
     schedule: SpeedScheduledCFP
-    outcome: DEOutcome
+    outcome: SearchOutcome
     wall_time_s: float
 
 
@@ -106,19 +111,24 @@ def tune_schedule(
     train: Sequence[PreparedSection],
     dcfp: DesiredCostFunctionParameters,
     breakpoints: Sequence[float],
-    settings: DESettings,
+    settings: SearchSettings,
     start: CostFunctionParameters,
 ) -> ScheduleResult:
-    """The speed schedule on ``train`` closest to ``dcfp`` (eq. 10), searched by DE from
-    ``start`` (the tuned single CFP) at every breakpoint."""
+    """The speed schedule on ``train`` closest to ``dcfp`` (eq. 10), searched by the
+    optimizer of ``settings`` (DE or CMA-ES) from ``start`` (the tuned single CFP) at
+    every breakpoint."""
     if not train:
         raise TunerError("no training sections to tune on")
     begin = time.perf_counter()
     k = len(breakpoints)
     evaluator = FastEvaluator.from_sections(train)
     dims = 4 * k + 1
-    # The single search's population (popsize x 5 members), so both spend alike.
-    scheduled_settings = replace(settings, popsize=max(1, round(settings.popsize * 5 / dims)))
+    scheduled_settings = settings
+    if isinstance(settings, DESettings):
+        # DE's population is popsize x the variables: keep the single search's
+        # (popsize x 5 members), so both spend alike per generation. CMA-ES's is
+        # 5 x popsize whatever the dimension.
+        scheduled_settings = replace(settings, popsize=max(1, round(settings.popsize * 5 / dims)))
 
     def objective(population: NDArray[np.float64]) -> NDArray[np.float64]:
         costs = evaluator.evaluate_population(
@@ -134,7 +144,9 @@ def tune_schedule(
 
 
 def tune_single(
-    train: Sequence[PreparedSection], dcfp: DesiredCostFunctionParameters, settings: DESettings
+    train: Sequence[PreparedSection],
+    dcfp: DesiredCostFunctionParameters,
+    settings: SearchSettings,
 ) -> CostFunctionParameters:
     """The paper's single CFP on ``train`` (:func:`lat_tuner.tune.tune`, in process)."""
     backend = InProcessBackend(train, dcfp)
@@ -199,7 +211,7 @@ def cross_validate(
     sections: Sequence[PreparedSection],
     dcfp: DesiredCostFunctionParameters,
     breakpoints: Sequence[float],
-    settings: DESettings,
+    settings: SearchSettings,
     folds: int = FOLDS,
     progress: Callable[[str], None] | None = None,
 ) -> CrossValidation:

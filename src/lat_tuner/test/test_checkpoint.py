@@ -57,7 +57,7 @@ def test_what_is_written_reads_back_unchanged(written: tuple[Path, CheckpointDat
         np.testing.assert_array_equal(back.solver.arrays[name], array)
     assert back.solver.kinds == data.solver.kinds
     assert back.solver.rng_state == data.solver.rng_state
-    assert back.solver.scipy_version == data.solver.scipy_version
+    assert back.solver.library_version == data.solver.library_version
     assert back.history == data.history  # floats exactly, inf included
     assert (back.generation, back.evaluations, back.elapsed_s) == (2, 20, 1.25)
     check_identity(back, data.identity, path)  # tuples come back as lists: still the same
@@ -160,3 +160,19 @@ def test_a_checkpoint_of_another_tuning_names_what_differs(
         match=re.escape(f"checkpoint {path} is of another tuning (differs in: seed, train_fing"),
     ):
         check_identity(read_checkpoint(path), other, path)
+
+
+def test_a_format_2_checkpoint_of_de_still_reads_as_de(
+    written: tuple[Path, CheckpointData],
+) -> None:
+    """Written before CMA-ES: no optimizer, the scipy release under scipy_version."""
+    path, data = written
+    version = data.solver.library_version
+    _rewrite(
+        path, {"format": 2, "optimizer": None, "library_version": None, "scipy_version": version}
+    )
+    back = read_checkpoint(path)
+    assert back.optimizer == "de" and back.solver.library_version == version
+    _rewrite(path, {"format": 3, "scipy_version": None, "optimizer": "pso", "library_version": "1"})
+    with pytest.raises(CheckpointError, match="optimizer is 'pso', not one of de, cmaes"):
+        read_checkpoint(path)

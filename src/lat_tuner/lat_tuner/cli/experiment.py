@@ -7,6 +7,7 @@ Example::
 
     experiment --data .cache/dataset/prepared --sets A-J --seed 1 --out out/experiment
     experiment --data bags --generate 5 --seed 1 --out out/generated
+    experiment --data .cache/dataset/prepared --sets A-J --optimizer de,cmaes --out out/both
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from lat_tuner.cli.arguments import add_backend_arguments, add_search_arguments,
 from lat_tuner.data import load_tuning_data
 from lat_tuner.errors import TunerError
 from lat_tuner.experiment import (
+    comparison_markdown,
     deviations_markdown,
     generate_dcfps,
     run_experiment,
@@ -102,6 +104,8 @@ def _study(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
             raise ValueError("the horizon study tunes the paper's sets: --generate is not for it")
         if args.backend != "inprocess":
             raise ValueError("the horizon study tunes in process: --backend is not for it")
+        if len(args.optimizer) > 1:
+            raise ValueError("the horizon study tunes with one optimizer: give one --optimizer")
         names = parse_sets(args.sets or "A")
         if len(names) != 1:
             raise ValueError(f"the horizon study tunes one set per cell, got {len(names)}")
@@ -183,13 +187,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="TS,TS,...",
         help="sample times Ts, s, each dividing the largest (default 0.1)",
     )
-    add_search_arguments(parser)
+    add_search_arguments(parser, several=True)
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
     if args.horizons is not None or args.sample_times is not None:
         return _study(parser, args)
     try:
-        settings = search_settings(args)
+        searches = [search_settings(args, name) for name in args.optimizer]
         check_backend_options(args.backend, args.scheduler, args.workers)
         if args.generate is not None and args.generate < 1:
             raise ValueError(f"--generate must be >= 1, got {args.generate}")
@@ -207,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         outcomes = run_experiment(
             data,
             sets,
-            settings,
+            searches,
             backend=args.backend,
             scheduler=args.scheduler,
             workers=args.workers,
@@ -217,17 +221,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         fail(PROG, "interrupted", 130)
     table = table_markdown(outcomes) + "\n\n" + deviations_markdown(outcomes)
+    if len(searches) > 1:
+        table += "\n\n" + comparison_markdown(outcomes)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "experiment.md").write_text("# Experiment\n\n" + table + "\n")
     records = [
         {
             "set": o.name,
+            "optimizer": o.optimizer,
             "dcfp": asdict(o.dcfp),
             "tuned_cfp": asdict(scaled_like(o.result.tuned_cfp, o.dcfp)),
             "test_cost_dcfp_planner": o.test_dcfp_planner,
             "test_cost_tuned_planner": o.test_tuned_planner,
             "relative_change": o.relative_change,
             "generations": o.result.outcome.generations,
+            "evaluations": o.result.outcome.evaluations,
+            "message": o.result.outcome.message,
+            "best_train_cost": o.result.outcome.cost,
+            "history": [g._asdict() for g in o.result.outcome.history],
             **{
                 f"test_{kind}_abs_deviations_{planner}_planner": getattr(
                     getattr(o, f"test_deviations_{planner}_planner"), f"{kind}_abs"
@@ -240,9 +251,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         for o in outcomes
     ]
     summary = {
-        "seed": settings.seed,
+        "seed": args.seed,
         "data": data.source,
-        "settings": asdict(settings),
+        "optimizers": list(args.optimizer),
+        "settings": {s.optimizer: asdict(s) for s in searches},
         "backend": args.backend,
         "train_sections": len(data.train),
         "test_sections": len(data.test),
