@@ -191,6 +191,16 @@ class SpeedScheduledCFP:
         return cls(tuple(breakpoints), **weights, w_curvature_accel=cfp.w_curvature_accel,
                    decay=cfp.decay)  # fmt: skip
 
+    def scaled(self, factor: float) -> SpeedScheduledCFP:
+        """All weights times ``factor`` (the argmin of eq. 3 does not change)."""
+        weights = {n: tuple(w * factor for w in getattr(self, n)) for n in STATE_WEIGHT_NAMES}
+        return SpeedScheduledCFP(
+            self.speed_breakpoints,
+            **weights,
+            w_curvature_accel=self.w_curvature_accel * factor,
+            decay=self.decay,
+        )
+
     def at_speed(self, speed_mps: float) -> CostFunctionParameters:
         """The constant CFP of one speed."""
         w = self.state_weights_at(np.array([speed_mps]))[0]

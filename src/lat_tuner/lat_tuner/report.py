@@ -10,6 +10,7 @@ and plots them over time for the longest test section (train if there is none).
 from __future__ import annotations
 
 import json
+import math
 import platform
 from collections.abc import Sequence
 from dataclasses import asdict
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
 from lat_planner.vehicle_model import STATE_NAMES
-from lat_planner.weights import CostFunctionParameters
+from lat_planner.weights import CostFunctionParameters, SpeedScheduledCFP
 from lat_sim.closed_loop.driving_dynamics import (
     OFFSET_LIMIT_M,
     PERCENTILE,
@@ -59,7 +60,7 @@ DYNAMICS_DEFINITIONS = {
 
 
 def write_params_file(
-    path: Path, cfp: CostFunctionParameters, sections: Sequence[PreparedSection]
+    path: Path, cfp: CostFunctionParameters | SpeedScheduledCFP, sections: Sequence[PreparedSection]
 ) -> None:
     """A ROS 2 parameter file for the lat_planner node with the tuned CFP."""
     first = sections[0]
@@ -310,6 +311,9 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
     dynamics = report.get("driving_dynamics")
     if dynamics:
         text += dynamics_markdown(dynamics)
+    schedule = report.get("speed_schedule")
+    if schedule:
+        text += schedule_markdown(schedule)
     validation = report.get("ros_validation")
     if validation:
         text += [
@@ -418,6 +422,62 @@ def plot_driving_dynamics(
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def schedule_markdown(block: dict[str, object]) -> list[str]:
+    """The speed-schedule section of report.md (``tune --speed-bands``)."""
+    cv = block["cross_validation"]
+    kept = (
+        "kept: tuned.yaml holds it"
+        if block["kept"]
+        else "not kept: tuned.yaml holds the single CFP"
+    )
+    text = [
+        "## Speed-scheduled weights",
+        "",
+        f"Breakpoints {', '.join(f'{b:g}' for b in block['speed_bands_kmh'])} km/h. "
+        f"{len(cv['folds'])}-fold cross-validation over whole sections: held-out J single "
+        f"{cv['single_cost']:.6g}, scheduled {cv['scheduled_cost']:.6g}; the schedule won "
+        f"{cv['wins']} of {len(cv['folds'])} folds and is {kept} "
+        "(tuned_scheduled.yaml holds the schedule either way).",
+        "",
+    ]
+    bands = block.get("test_by_speed_band")
+    if bands:
+        rows = [["speed band (km/h)", "seconds", "J, single CFP", "J, scheduled CFP"]]
+        for single, scheduled in zip(bands["single"], bands["scheduled"], strict=True):
+            if not single["rows"]:
+                continue  # no test data at these speeds
+            high = "" if math.isinf(single["high_kmh"]) else f"{single['high_kmh']:g}"
+            rows.append(
+                [
+                    f"{single['low_kmh']:g}-{high}",
+                    f"{single['seconds']:.1f}",
+                    f"{single['cost']:.4g}",
+                    f"{scheduled['cost']:.4g}",
+                ]
+            )
+        text += ["Test J per speed band (rows by their simulated speed):", "", _table(rows), ""]
+    else:
+        text += ["No test set: no J per speed band.", ""]
+    return text
+
+
+def add_speed_schedule(
+    out: Path,
+    report: dict[str, object],
+    block: dict[str, object],
+    schedule: SpeedScheduledCFP,
+    sections: Sequence[PreparedSection],
+) -> None:
+    """``tune --speed-bands``: the schedule's params file (tuned_scheduled.yaml, and
+    tuned.yaml if it is kept) and its block in report.json and report.md."""
+    write_params_file(out / "tuned_scheduled.yaml", schedule, sections)
+    if block["kept"]:
+        write_params_file(out / "tuned.yaml", schedule, sections)
+    report["speed_schedule"] = block
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_markdown(out / "report.md", report)
 
 
 def add_ros_validation(out: Path, report: dict[str, object], validation: dict[str, object]) -> None:

@@ -176,6 +176,16 @@ def section_folds(sections: Sequence[PreparedSection], folds: int, seed: int) ->
     return [sorted(g) for g in groups]
 
 
+# Held-out costs closer than this (relative) are the same planner's: the schedule
+# started from the single CFP and did not move, and the two kernels round differently.
+SAME_COST_RTOL = 1e-9
+
+
+def _lower(a: float, b: float) -> bool:
+    """Whether ``a`` is lower than ``b`` by more than rounding."""
+    return a < b * (1.0 - SAME_COST_RTOL)
+
+
 class FoldOutcome(NamedTuple):
     held_out: list[str]  # section names
     single_cost: float  # held-out J of the single CFP tuned on the other folds
@@ -183,7 +193,7 @@ class FoldOutcome(NamedTuple):
 
     @property
     def scheduled_wins(self) -> bool:
-        return self.scheduled_cost < self.single_cost
+        return _lower(self.scheduled_cost, self.single_cost)
 
 
 class CrossValidation(NamedTuple):
@@ -200,7 +210,7 @@ class CrossValidation(NamedTuple):
     @property
     def keep_schedule(self) -> bool:
         """Whether the schedule beats the single CFP on the held-out folds as a whole."""
-        return self.scheduled_cost < self.single_cost
+        return _lower(self.scheduled_cost, self.single_cost)
 
     @property
     def wins(self) -> int:

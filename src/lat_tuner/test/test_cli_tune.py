@@ -278,6 +278,33 @@ def test_resume_reaches_tune(prepared: Path, tmp_path: Path, spies: dict[str, Sp
     assert [c[1]["resume"] for c in spies["tune"].calls] == [False, True]
 
 
+def test_speed_bands_reach_the_schedule_and_its_report(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from lat_sim.data.synthetic import random_sections
+
+    data = tmp_path / "data"  # 5-fold cross-validation needs 5 training sections
+    for group, sections in (("train", random_sections(21, 5, duration_s=(6.0, 8.0))),
+                            ("test", random_sections(22, 2, duration_s=(6.0, 8.0)))):  # fmt: skip
+        for section in sections:
+            save_section(section, data / group / f"{section.name}.npz")
+    out = tmp_path / "o"
+    assert tune_cli.main(_args(data, out, speed_bands="72,81,90")) == 0
+    block = _report(out)["speed_schedule"]
+    assert block["speed_bands_kmh"] == pytest.approx([72.0, 81.0, 90.0])
+    assert block["speed_breakpoints_mps"] == pytest.approx([20.0, 22.5, 25.0])
+    assert len(block["cross_validation"]["folds"]) == 5
+    assert block["test_by_speed_band"] is not None
+    scheduled = yaml.safe_load((out / "tuned_scheduled.yaml").read_text())
+    values = scheduled["/**/lat_planner"]["ros__parameters"]
+    assert values["speed_breakpoints"] == pytest.approx([20.0, 22.5, 25.0])
+    assert len(values["w_heading"]) == 3
+    tuned = yaml.safe_load((out / "tuned.yaml").read_text())["/**/lat_planner"]["ros__parameters"]
+    assert isinstance(tuned["w_heading"], list) == block["kept"]
+    assert "## Speed-scheduled weights" in (out / "report.md").read_text()
+    assert "speed schedule: won" in capsys.readouterr().out
+
+
 def test_no_plots_leaves_the_plot_out(prepared: Path, tmp_path: Path) -> None:
     tune_cli.main(_args(prepared, tmp_path / "o"))
     assert "plots" not in _report(tmp_path / "o")
@@ -338,6 +365,14 @@ def test_quiet_silences_the_progress_bar(
         ({"optimizer": "cmaes", "sigma0": "0"}, "sigma0 must be a number in (0, 1], got 0.0", 2),
         ({"optimizer": "cmaes", "seed": str(2**32)}, "seed must be < 2**32 for CMA-ES", 2),
         ({"optimizer": "cmaes", "popsize": "0"}, "popsize must be an integer >= 1, got 0", 2),
+        ({"speed_bands": "60,40"}, "--speed-bands must increase: 60, then 40 km/h", 2),
+        ({"speed_bands": "60"}, "--speed-bands needs at least 2 speeds, got 1", 2),
+        ({"speed_bands": "a,b"}, "not a list of speeds in km/h: 'a,b'", 2),
+        (
+            {"speed_bands": "40,60", "validate_ros": ""},
+            "--validate-ros replays the single CFP",
+            2,
+        ),
     ],
 )
 def test_bad_input_is_one_line_on_stderr(

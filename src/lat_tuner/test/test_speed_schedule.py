@@ -113,3 +113,8 @@ def test_cost_by_band_sums_to_j_and_puts_each_row_in_its_speed_band(sections) ->
     assert sum(b["seconds"] for b in bands) == pytest.approx(
         sum((s.steps - 1) * s.ts for s in sections[:3])
     )
+
+
+def test_a_rounding_difference_is_not_a_win() -> None:
+    fold = FoldOutcome(["a"], 1329.8862378987264, 1329.8862378986842)
+    assert not fold.scheduled_wins and not CrossValidation([fold]).keep_schedule

@@ -34,6 +34,7 @@ from lat_tuner.report import add_ros_validation, write_outputs
 from lat_tuner.search import Generation
 from lat_tuner.search.checkpoint import FILE_NAME
 from lat_tuner.search.settings import SearchSettings
+from lat_tuner.speed_schedule import breakpoints_from_kmh
 from lat_tuner.tune import check_checkpoint, tune
 
 PROG = "lat_tuner tune"
@@ -76,8 +77,99 @@ def build_parser() -> OneLineArgumentParser:
         "services; its J must equal the offline J to 1e-3 (needs data with geometry: bags, "
         "or folders prepared by this version)",
     )
+    parser.add_argument(
+        "--speed-bands",
+        type=_kmh_list,
+        metavar="KMH,KMH,...",
+        help="also tune speed-scheduled weights, one value of each state weight per "
+        "breakpoint (km/h, increasing, >= 2; 4 K + 1 parameters), judged against the single "
+        "CFP by 5-fold cross-validation over whole sections (kept in tuned.yaml only if it "
+        "wins held out; always in tuned_scheduled.yaml); runs after the single tuning",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
+
+
+def _kmh_list(text: str) -> tuple[float, ...]:
+    """``40,60,80,100`` (km/h) to the planner's breakpoints (m/s)."""
+    try:
+        values = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of speeds in km/h: {text!r}") from None
+    try:
+        return breakpoints_from_kmh(values)
+    except TunerError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def speed_schedule(
+    args: argparse.Namespace, report: dict, result: object, data: object, settings: object
+) -> None:
+    """``--speed-bands``: cross-validate, tune the schedule on all train data, report."""
+    from lat_tuner.report import add_speed_schedule
+    from lat_tuner.search.problem import scaled_like
+    from lat_tuner.speed_schedule import (
+        KMH_PER_MPS,
+        cost_by_speed_band,
+        cross_validate,
+        tune_schedule,
+    )
+
+    breakpoints = args.speed_bands
+    train, test = data.train, data.test  # type: ignore[attr-defined]
+    dcfp = result.dcfp  # type: ignore[attr-defined]
+
+    def say(line: str) -> None:
+        if not args.quiet:
+            print(line, file=sys.stderr, flush=True)
+
+    try:
+        say(f"speed schedule: {len(breakpoints)} breakpoints, 5-fold cross-validation")
+        cv = cross_validate(train, dcfp, breakpoints, settings, progress=say)  # type: ignore[arg-type]
+        final = tune_schedule(train, dcfp, breakpoints, settings, result.tuned_cfp)  # type: ignore[arg-type,attr-defined]
+        schedule = scaled_like(final.schedule, dcfp)
+        single = scaled_like(result.tuned_cfp, dcfp)  # type: ignore[attr-defined]
+        bands = None
+        if test:
+            bands = {
+                "single": cost_by_speed_band(test, single, dcfp, breakpoints),
+                "scheduled": cost_by_speed_band(test, schedule, dcfp, breakpoints),
+            }
+    except (TunerError, SimError) as err:
+        fail(PROG, f"speed schedule failed (the single tuning's outputs are written): {err}")
+    except KeyboardInterrupt:
+        fail(
+            PROG, "interrupted in the speed schedule (the single tuning's outputs are written)", 130
+        )
+    block = {
+        "speed_bands_kmh": [b * KMH_PER_MPS for b in breakpoints],
+        "speed_breakpoints_mps": list(breakpoints),
+        "schedule": {
+            name: list(getattr(schedule, name))
+            for name in ("w_lateral_offset", "w_heading", "w_curvature", "w_curvature_rate")
+        }
+        | {"w_curvature_accel": schedule.w_curvature_accel, "decay": schedule.decay},
+        "train_cost": final.outcome.cost,
+        "generations": final.outcome.generations,
+        "evaluations": final.outcome.evaluations,
+        "cross_validation": {
+            "folds": [f._asdict() | {"scheduled_wins": f.scheduled_wins} for f in cv.folds],
+            "single_cost": cv.single_cost,
+            "scheduled_cost": cv.scheduled_cost,
+            "wins": cv.wins,
+        },
+        "kept": cv.keep_schedule,
+        "test_by_speed_band": bands,
+    }
+    try:
+        add_speed_schedule(args.out, report, block, schedule, train)
+    except OSError as err:
+        fail(PROG, f"speed schedule done but writing it failed: {err}")
+    print(
+        f"speed schedule: won {cv.wins} of {len(cv.folds)} held-out folds, held-out J "
+        f"{cv.scheduled_cost:.6g} vs single {cv.single_cost:.6g}: "
+        + ("kept (tuned.yaml)" if cv.keep_schedule else "not kept (tuned_scheduled.yaml)")
+    )
 
 
 def print_table(report: dict[str, object]) -> None:
@@ -136,6 +228,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_backend_options(args.backend, args.scheduler, args.workers)
         if args.test_fraction is not None:
             check_test_fraction(args.test_fraction)
+        if args.speed_bands and args.validate_ros:
+            raise ValueError(
+                "--validate-ros replays the single CFP (the ros backend sets constant "
+                "weights): run it without --speed-bands"
+            )
     except (ValueError, ParameterError, TunerError) as err:
         parser.error(str(err))
     check_out_folder(parser, args.out)
@@ -217,6 +314,8 @@ def run(
     except (SimError, OSError) as err:
         fail(PROG, f"tuning done but writing the report failed: {err}")
     print_table(report)
+    if args.speed_bands:
+        speed_schedule(args, report, result, data, settings)
     if args.validate_ros:
         validate(args.out, report, result, data)
     print(

@@ -16,6 +16,7 @@ from lat_planner.weights import (
     WEIGHT_NAMES,
     CostFunctionParameters,
     DesiredCostFunctionParameters,
+    SpeedScheduledCFP,
 )
 from numpy.typing import ArrayLike, NDArray
 
@@ -53,8 +54,8 @@ def initial_variables(dcfp: DesiredCostFunctionParameters) -> NDArray[np.float64
 
 
 def scaled_like(
-    cfp: CostFunctionParameters, dcfp: DesiredCostFunctionParameters
-) -> CostFunctionParameters:
+    cfp: CostFunctionParameters | SpeedScheduledCFP, dcfp: DesiredCostFunctionParameters
+) -> CostFunctionParameters | SpeedScheduledCFP:
     """``cfp`` with all weights scaled so that w_kappa_ddot equals the DCFP's.
 
     The paper reports tuned weights this way (Table 2) so that they compare
@@ -67,8 +68,10 @@ def scaled_like(
     if not math.isfinite(factor) or factor <= 0:
         return cfp
     scaled = cfp.scaled(factor)
-    for name, value in zip(WEIGHT_NAMES, scaled.as_tuple(), strict=False):
+    for name in WEIGHT_NAMES:
         spec = PARAMETER_SPECS[name]
-        if not spec.low < value <= spec.high:
-            return cfp
+        value = getattr(scaled, name)
+        for element in value if isinstance(value, tuple) else (value,):
+            if not spec.low < element <= spec.high:
+                return cfp
     return scaled
