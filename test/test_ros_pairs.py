@@ -151,10 +151,14 @@ def test_tuned_yaml_loads_into_a_planner_with_those_values(sections: list, tmp_p
         while not future.done() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
         values = future.result().values
-        got = {}
-        for name, value in zip(wanted, values, strict=True):
-            got[name] = value.integer_value if name == "horizon_steps" else value.double_value
         from lat_planner.planner_parameters import bound_value
+        from rclpy.parameter import parameter_value_to_python
+
+        got = {
+            name: parameter_value_to_python(value)
+            for name, value in zip(wanted, values, strict=True)
+        }
+        got["speed_breakpoints"] = list(got["speed_breakpoints"])  # an array.array
 
         got["u_min"], got["u_max"] = bound_value(got["u_min"]), bound_value(got["u_max"])
         assert got == wanted

@@ -155,10 +155,11 @@ def test_recorded_joint_trajectories_read_with_rosbags(recorded: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
-        (["--rate", "0"], "--rate must be > 0, got 0.0"),
-        (["--max-steps", "0"], "--max-steps must be >= 1, got 0"),
+        (["--rate", "0"], "argument --rate: must be > 0, got '0'"),
+        (["--max-steps", "0"], "argument --max-steps: must be an integer >= 1, got 0"),
         (["--record", str(COMMA_BAG)], "exists already, not overwriting"),
-        (["--rate", "fast"], "argument --rate: invalid float value: 'fast'"),
+        (["--rate", "fast"], "argument --rate: not a number: 'fast'"),
+        (["--timeout", "nan"], "argument --timeout: must be a finite number, got 'nan'"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(args: list[str], needle: str) -> None:

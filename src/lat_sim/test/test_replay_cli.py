@@ -91,4 +91,6 @@ def test_bad_rate_is_rejected_before_ros_starts(capsys: pytest.CaptureFixture) -
     with pytest.raises(SystemExit) as info:
         replay.main([str(COMMA_BAG), "--dcfp", SET_A, "--rate", "0"])
     assert info.value.code == 2
-    assert capsys.readouterr().err == "lat_sim replay: error: --rate must be > 0, got 0.0\n"
+    assert capsys.readouterr().err == (
+        "lat_sim replay: error: argument --rate: must be > 0, got '0' (see --help)\n"
+    )
