@@ -70,6 +70,9 @@ def test_ctrl_c_stops_a_ros_evaluation_within_two_seconds(sections: list) -> Non
     dcfp = paper_dcfp("A")
     rows = cfp_rows(np.tile([1.0, 4.0, 6.0, 5.0, 1.0], (8, 1)))
     backend = RosBackend(sections, dcfp, workers=2)
+    # A shell without job control starts background jobs with SIGINT ignored (nohup,
+    # `cmd &` in a script): give this process the handler a terminal's Ctrl-C meets.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))  # Ctrl-C
         timer.start()
@@ -79,6 +82,7 @@ def test_ctrl_c_stops_a_ros_evaluation_within_two_seconds(sections: list) -> Non
         stopped = time.monotonic() - started
         assert all(process.poll() is None for process, _, _ in backend.pairs)
     finally:
+        signal.signal(signal.SIGINT, previous)
         backend.close()
     assert stopped < 1.0 + 2.0, f"stopped {stopped - 1.0:.2f} s after Ctrl-C"
 
@@ -108,7 +112,15 @@ def test_tune_cli_with_the_ros_backend_stops_on_ctrl_c_with_the_resume_message(
     command = [str(installed_executable("lat_tuner", "tune")), "--data", str(data)]
     command += ["--dcfp", "A", "--seed", "1", "--out", str(out), "--backend", "ros"]
     command += ["--workers", "2", "--maxiter", "50", "--popsize", "4", "--test-fraction", "0.5"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        # Children inherit an ignored SIGINT (a background job of a shell without job
+        # control): give tune the disposition a terminal's Ctrl-C meets.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         deadline = time.monotonic() + 120
         while not (out / "checkpoint.npz").exists():  # tuning over ROS has begun
