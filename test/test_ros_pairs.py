@@ -140,13 +140,27 @@ def test_tune_cli_with_the_ros_backend_stops_on_ctrl_c_with_the_resume_message(
     assert took < 2.0 + 3.0, f"{took:.2f} s from Ctrl-C to exit"
 
 
-def test_tuned_yaml_loads_into_a_planner_with_those_values(sections: list, tmp_path) -> None:
+@pytest.mark.parametrize("scheduled", [False, True], ids=["tuned.yaml", "tuned_scheduled.yaml"])
+def test_tuned_yaml_loads_into_a_planner_with_those_values(
+    sections: list, tmp_path: Path, scheduled: bool
+) -> None:
     import rclpy
     from lat_planner.ros.launch import start_planner
+    from lat_planner.weights import SpeedScheduledCFP
     from lat_sim.ros.sim_node import init_context
     from rclpy.parameter_client import AsyncParameterClient
 
     cfp = CostFunctionParameters(17.5, 7678.25, 1.7165e7, 11.33, 8460.0, decay=0.9523)
+    if scheduled:  # what tune --speed-bands writes: a schedule started with a params file
+        cfp = SpeedScheduledCFP(
+            (11.1, 16.7, 22.2),
+            (17.5, 30.0, 12.0),
+            (7678.25, 9000.0, 5000.5),
+            (1.7165e7, 1e7, 2e7),
+            (11.33, 20.0, 5.5),
+            8460.0,
+            0.9523,
+        )
     path = tmp_path / "tuned.yaml"
     write_params_file(path, cfp, sections)
     wanted = yaml.safe_load(path.read_text())["/**/lat_planner"]["ros__parameters"]
@@ -170,7 +184,9 @@ def test_tuned_yaml_loads_into_a_planner_with_those_values(sections: list, tmp_p
             name: parameter_value_to_python(value)
             for name, value in zip(wanted, values, strict=True)
         }
-        got["speed_breakpoints"] = list(got["speed_breakpoints"])  # an array.array
+        for name, value in got.items():  # double arrays come as array.array
+            if not isinstance(value, int | float | str | bool):
+                got[name] = list(value)
 
         got["u_min"], got["u_max"] = bound_value(got["u_min"]), bound_value(got["u_max"])
         assert got == wanted
