@@ -542,3 +542,32 @@ def test_a_speed_schedule_set_live_plans_with_each_steps_speed(
     assert not np.array_equal(
         first.trajectories[first_inside], changed.trajectories[first_inside], equal_nan=True
     )
+
+
+@pytest.mark.slow
+def test_a_signal_while_the_node_starts_is_a_quiet_stop(session_domain_id: int) -> None:
+    """SIGTERM while the node creates its subscriptions: rclpy's handler shuts the
+    context down and the rest of the start-up fails; that is a stop (exit 0), not a
+    traceback (13 of 30 such starts printed one before). Before rclpy is up, SIGTERM
+    still kills the process (-15)."""
+    import signal
+    import time
+
+    from lat_planner.ros.launch import installed_executable
+
+    env = {**os.environ, "ROS_DOMAIN_ID": str(session_domain_id + 102)}
+    outcomes = []
+    for i in range(24):
+        process = subprocess.Popen(
+            [str(installed_executable()), "--executor", "events"],
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        time.sleep(0.7 + 0.02 * i)  # across the start-up: before, during and after
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=20)
+        outcomes.append((process.returncode, err))
+    for code, err in outcomes:
+        assert "Traceback" not in err, err
+        assert code in (0, -signal.SIGTERM), err

@@ -571,6 +571,13 @@ def main(args: Sequence[str] | None = None) -> int:
     except (ParameterError, rclpy.exceptions.ParameterException, ValueError) as err:
         rclpy.try_shutdown()
         return _fail(str(err))
+    except Exception:
+        # Ctrl-C or SIGTERM while the node is being made: rclpy's signal handler shut
+        # the context down, so creating the rest fails. That is a stop, not a fault.
+        if not rclpy.ok():
+            rclpy.try_shutdown()
+            return 0
+        raise
     executor = make_executor(executor_name)
     executor.add_node(node)
     try:
