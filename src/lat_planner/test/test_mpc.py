@@ -145,7 +145,9 @@ def test_a_speed_scheduled_plan_is_the_least_squares_plan_of_its_per_step_weight
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-6 * np.max(np.abs(want)))
 
 
-def test_the_structured_solver_plans_a_schedule_as_osqp(rng: np.random.Generator) -> None:
+def test_every_solver_plans_a_schedule_as_osqp(rng: np.random.Generator) -> None:
+    """The node's three qp_solver choices: riccati (structured) and active_set too."""
+    from lat_planner.active_set_solver import make_solver
     from lat_planner.mpc import plan_step_structured
     from lat_planner.weights import SpeedScheduledCFP
 
@@ -155,5 +157,8 @@ def test_the_structured_solver_plans_a_schedule_as_osqp(rng: np.random.Generator
             weights = [tuple(w * rng.uniform(0.1, 10.0, 3)) for w in SET_A[:4]]
             cfp = SpeedScheduledCFP((12.0, 18.0, 24.0), *weights, SET_A[4], decay=0.9)
             want = plan_step(problem, cfp).inputs
+            scale = 1e-9 * np.max(np.abs(want))
             got = plan_step_structured(problem, cfp).inputs
-            np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
+            np.testing.assert_allclose(got, want, rtol=0, atol=scale)
+            got = plan_step(problem, cfp, make_solver("active_set")).inputs
+            np.testing.assert_allclose(got, want, rtol=0, atol=scale)

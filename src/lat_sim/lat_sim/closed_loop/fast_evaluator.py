@@ -202,8 +202,21 @@ class FastEvaluator:
             costs, status, counts = self._run_pairs(cfp_array, dq)
         else:
             raise ValueError(f"unknown kernel {kernel!r}; choose block or pair")
+        return self._finish(costs, status, counts, list(cfp_array), dcfp, return_counts)
+
+    def _finish(
+        self,
+        costs: NDArray[np.float64],
+        status: NDArray[np.int64],
+        counts: NDArray[np.int64],
+        candidates: Sequence[NDArray[np.float64] | SpeedScheduledCFP],
+        dcfp: DesiredCostFunctionParameters | Sequence[float],
+        return_counts: bool,
+    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        """The kernel's costs made final: a pair whose active set failed recomputed by
+        the reference evaluator, a diverged one +inf."""
         for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
-            costs[p, s] = _reference_cost(self.section(s), cfp_array[p], dcfp)
+            costs[p, s] = _reference_cost(self.section(s), candidates[p], dcfp)
         costs[status == NOT_FINITE] = np.inf
         costs[~np.isfinite(costs)] = np.inf
         if return_counts:
@@ -228,13 +241,7 @@ class FastEvaluator:
         costs, status, counts = self._run_pairs(
             constant, _dcfp_array(dcfp), breakpoints, log_weights
         )
-        for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
-            costs[p, s] = _reference_cost(self.section(s), schedules[p], dcfp)
-        costs[status == NOT_FINITE] = np.inf
-        costs[~np.isfinite(costs)] = np.inf
-        if return_counts:
-            return costs, counts[:, :, 0], counts[:, :, 1]
-        return costs
+        return self._finish(costs, status, counts, schedules, dcfp, return_counts)
 
     def _run_blocks(
         self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]

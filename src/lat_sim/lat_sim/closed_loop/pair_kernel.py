@@ -72,7 +72,7 @@ def simulate_pair(  # type: ignore[no-untyped-def]
         if scheduled:
             # A prepared section's horizons slide along one speed profile (v_plan[k+1, tau]
             # = v_plan[k, tau+1]): then the rows of the step before move up by one and
-            # only the last two are new (the same numbers as computing every row).
+            # only the last one is new (the same numbers as computing every row).
             first = 0
             if k > start:
                 first = n - 1
@@ -84,10 +84,11 @@ def simulate_pair(  # type: ignore[no-untyped-def]
                     for tau in range(n - 1):
                         for j in range(4):
                             wq[tau, j] = wq[tau + 1, j]
-            for tau in range(first, n + 1):
-                v = v_row[min(tau, n - 1)]
+            for tau in range(first, n):
                 for j in range(4):
-                    wq[tau, j] = math.exp(np.interp(v, breakpoints, log_weights[j]))
+                    wq[tau, j] = math.exp(np.interp(v_row[tau], breakpoints, log_weights[j]))
+            for j in range(4):  # tau = N has the speed of step N-1
+                wq[n, j] = wq[n - 1, j]
         # Reference switch (eq. 8): plan from the state relative to the estimate.
         xk[0] = x0 + delta_d[k]
         xk[1] = x1

@@ -28,14 +28,14 @@ from lat_tuner.cli.arguments import (
     dcfp_argument,
     search_settings,
 )
-from lat_tuner.data import check_test_fraction, load_tuning_data
+from lat_tuner.data import TuningData, check_test_fraction, load_tuning_data
 from lat_tuner.errors import TunerError
 from lat_tuner.report import add_ros_validation, write_outputs
 from lat_tuner.search import Generation
 from lat_tuner.search.checkpoint import FILE_NAME
 from lat_tuner.search.settings import SearchSettings
 from lat_tuner.speed_schedule import breakpoints_from_kmh
-from lat_tuner.tune import check_checkpoint, tune
+from lat_tuner.tune import TuneResult, check_checkpoint, tune
 
 PROG = "lat_tuner tune"
 PROGRESS_NAMES = {"de": "DE", "cmaes": "CMA-ES"}
@@ -103,12 +103,17 @@ def _kmh_list(text: str) -> tuple[float, ...]:
 
 
 def speed_schedule(
-    args: argparse.Namespace, report: dict, result: object, data: object, settings: object
+    args: argparse.Namespace,
+    report: dict[str, object],
+    result: TuneResult,
+    data: TuningData,
+    settings: SearchSettings,
 ) -> None:
     """``--speed-bands``: cross-validate, tune the schedule on all train data, report."""
     from lat_tuner.report import add_speed_schedule
     from lat_tuner.search.problem import scaled_like
     from lat_tuner.speed_schedule import (
+        FOLDS,
         KMH_PER_MPS,
         cost_by_speed_band,
         cross_validate,
@@ -116,19 +121,19 @@ def speed_schedule(
     )
 
     breakpoints = args.speed_bands
-    train, test = data.train, data.test  # type: ignore[attr-defined]
-    dcfp = result.dcfp  # type: ignore[attr-defined]
+    train, test = data.train, data.test
+    dcfp = result.dcfp
 
     def say(line: str) -> None:
         if not args.quiet:
             print(line, file=sys.stderr, flush=True)
 
     try:
-        say(f"speed schedule: {len(breakpoints)} breakpoints, 5-fold cross-validation")
-        cv = cross_validate(train, dcfp, breakpoints, settings, progress=say)  # type: ignore[arg-type]
-        final = tune_schedule(train, dcfp, breakpoints, settings, result.tuned_cfp)  # type: ignore[arg-type,attr-defined]
+        say(f"speed schedule: {len(breakpoints)} breakpoints, {FOLDS}-fold cross-validation")
+        cv = cross_validate(train, dcfp, breakpoints, settings, FOLDS, progress=say)
+        final = tune_schedule(train, dcfp, breakpoints, settings, result.tuned_cfp)
         schedule = scaled_like(final.schedule, dcfp)
-        single = scaled_like(result.tuned_cfp, dcfp)  # type: ignore[attr-defined]
+        single = scaled_like(result.tuned_cfp, dcfp)
         bands = None
         if test:
             bands = {
