@@ -39,6 +39,10 @@ _BOX_TOL = 1e-12
 _MULT_TOL = 1e-10
 # Primal-dual active-set rounds before the primal method takes over.
 _PDAS_ITERATIONS = 5
+# Rows of the ``work`` array of the bounded solvers (N wide).
+WORK_ROWS = 5
+# Columns of the ``gains`` array (N wide): see :func:`riccati_gains_from`.
+GAIN_COLUMNS = 24
 # ``wq`` of constant weights (no rows): the kernels then read w0..w3.
 NO_SCHEDULE = np.empty((0, 4))
 
@@ -65,30 +69,59 @@ def step_model(v: float, ts: float):  # type: ignore[no-untyped-def]
 def riccati_gains(  # type: ignore[no-untyped-def]
     v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
 ):
-    """Backward Riccati recursion of one planning step (eq. 3 as LQ tracking).
+    """Backward Riccati recursion of one planning step (eq. 3 as LQ tracking), whole:
+    :func:`riccati_gains_from` from tau = N-1."""
+    riccati_gains_from(
+        v_row.shape[0] - 1, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed,
+        gains,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def riccati_gains_from(  # type: ignore[no-untyped-def]
+    top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
+):
+    """Backward Riccati recursion of one planning step (eq. 3 as LQ tracking), from
+    tau = ``top`` down to 0.
 
     ``v_row`` (N,) planned speeds, ``ref_row`` (N+1, 3) estimated
     ``[theta, kappa, kappa_dot]``; the state weights are ``w0..w3`` at every tau, or,
     if ``wq`` has rows (N+1, 4), ``wq[tau]`` at tau (a speed schedule; the decay
     beta^tau applies on top, as to constant weights); ``fixed[tau]`` nonzero fixes input tau at
-    ``u_fixed[tau]`` (an active bound). Writes per tau into ``gains`` (N, 10):
-    ``K`` (4), ``f`` (u = f - K x), ``b = beta P_{tau+1} B`` (4) and
-    ``beta B' s_{tau+1}`` -- the last five give the input gradient.
+    ``u_fixed[tau]`` (an active bound). Writes per tau into ``gains`` (N,
+    :data:`GAIN_COLUMNS`): ``K`` (4), ``f`` (u = f - K x), ``b = beta P_{tau+1} B``
+    (4) and ``beta B' s_{tau+1}`` -- these five give the input gradient -- and the
+    value ``P_tau`` (upper triangle, 10) and ``s_tau`` (4).
+
+    Why ``top``: the steps tau > top keep what ``gains`` holds, and the recursion
+    starts from the value stored at ``top + 1``. An active-set method that
+    changed the working set only at inputs <= top since its last pass needs no
+    more (the recursion runs backward, so later steps do not see earlier
+    inputs), and the numbers are those of a whole pass, bit for bit.
     """
     n = v_row.shape[0]
     scheduled = wq.shape[0] > 0
-    if scheduled:
-        w0, w1, w2, w3 = wq[n, 0], wq[n, 1], wq[n, 2], wq[n, 3]
-    # Terminal value: ||x - x_des_N||^2_W, x_des = [0, theta, kappa, kappa_dot] (eq. 4).
-    p00, p01, p02, p03 = w0, 0.0, 0.0, 0.0
-    p11, p12, p13 = w1, 0.0, 0.0
-    p22, p23 = w2, 0.0
-    p33 = w3
-    s0 = 0.0
-    s1 = w1 * ref_row[n, 0]
-    s2 = w2 * ref_row[n, 1]
-    s3 = w3 * ref_row[n, 2]
-    for tau in range(n - 1, -1, -1):
+    if top >= n - 1:
+        top = n - 1
+        if scheduled:
+            w0, w1, w2, w3 = wq[n, 0], wq[n, 1], wq[n, 2], wq[n, 3]
+        # Terminal value: ||x - x_des_N||^2_W, x_des = [0, theta, kappa, kappa_dot] (eq. 4).
+        p00, p01, p02, p03 = w0, 0.0, 0.0, 0.0
+        p11, p12, p13 = w1, 0.0, 0.0
+        p22, p23 = w2, 0.0
+        p33 = w3
+        s0 = 0.0
+        s1 = w1 * ref_row[n, 0]
+        s2 = w2 * ref_row[n, 1]
+        s3 = w3 * ref_row[n, 2]
+    else:
+        v = gains[top + 1]
+        p00, p01, p02, p03 = v[10], v[11], v[12], v[13]
+        p11, p12, p13 = v[14], v[15], v[16]
+        p22, p23 = v[17], v[18]
+        p33 = v[19]
+        s0, s1, s2, s3 = v[20], v[21], v[22], v[23]
+    for tau in range(top, -1, -1):
         a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, D0 = step_model(v_row[tau], ts)
         dz = D0 * ref_row[tau, 0]  # D z_hat: only its first entry is nonzero
         # Next value, discounted: Pn = beta P_{tau+1}, sn = beta s_{tau+1}.
@@ -117,51 +150,35 @@ def riccati_gains(  # type: ignore[no-untyped-def]
         g[7] = b2
         g[8] = b3
         g[9] = bs
-        if fixed[tau] != 0:
-            # Input fixed at a bound: V_tau = stage + beta V_{tau+1}(A x + c),
-            # c = B u + D z; no minimisation, so Pt = Pn and e = sn - Pn c.
-            uf = u_fixed[tau]
-            c0 = B0 * uf + dz
-            c1 = B1 * uf
-            c2 = B2 * uf
-            c3 = B3 * uf
-            t00, t01, t02, t03 = n00, n01, n02, n03
-            t11, t12, t13 = n11, n12, n13
-            t22, t23 = n22, n23
-            t33 = n33
-            e0 = m0 - (n00 * c0 + n01 * c1 + n02 * c2 + n03 * c3)
-            e1 = m1 - (n01 * c0 + n11 * c1 + n12 * c2 + n13 * c3)
-            e2 = m2 - (n02 * c0 + n12 * c1 + n22 * c2 + n23 * c3)
-            e3 = m3 - (n03 * c0 + n13 * c1 + n23 * c2 + n33 * c3)
-            g[0] = 0.0
-            g[1] = 0.0
-            g[2] = 0.0
-            g[3] = 0.0
-            g[4] = uf
-        else:
-            # Free input: u = -(b'(A x + D z) - B' sn) / h, h = R + B' Pn B.
-            hi = 1.0 / (r + B0 * b0 + B1 * b1 + B2 * b2 + B3 * b3)
-            g[0] = b0 * hi
-            g[1] = (a01 * b0 + b1) * hi
-            g[2] = (a02 * b0 + a12 * b1 + b2) * hi
-            g[3] = (a03 * b0 + a13 * b1 + a23 * b2 + b3) * hi
-            g[4] = (bs - b0 * dz) * hi
-            # Pt = Pn - b b' / h, e = sn - b (B' sn) / h - Pt D z.
-            t00 = n00 - b0 * b0 * hi
-            t01 = n01 - b0 * b1 * hi
-            t02 = n02 - b0 * b2 * hi
-            t03 = n03 - b0 * b3 * hi
-            t11 = n11 - b1 * b1 * hi
-            t12 = n12 - b1 * b2 * hi
-            t13 = n13 - b1 * b3 * hi
-            t22 = n22 - b2 * b2 * hi
-            t23 = n23 - b2 * b3 * hi
-            t33 = n33 - b3 * b3 * hi
-            bsh = bs * hi
-            e0 = m0 - b0 * bsh - t00 * dz
-            e1 = m1 - b1 * bsh - t01 * dz
-            e2 = m2 - b2 * bsh - t02 * dz
-            e3 = m3 - b3 * bsh - t03 * dz
+        # Free input: u = -(b'(A x + D z) - B' sn) / h, h = R + B' Pn B, and
+        # Pt = Pn - b b' / h, e = sn - b (B' sn) / h - Pt D z. Input fixed at a
+        # bound u_f: V_tau = stage + beta V_{tau+1}(A x + B u_f + D z), no
+        # minimisation, so K = 0, f = u_f, Pt = Pn and e = sn - b u_f - Pn D z:
+        # the free formulas with 1/h -> 0 and (B' sn) / h -> u_f. Written as one
+        # formula with selects (no branch), as the block kernel computes it.
+        hi = 1.0 / (r + B0 * b0 + B1 * b1 + B2 * b2 + B3 * b3)
+        bound = fixed[tau] != 0
+        hk = 0.0 if bound else hi
+        mu = u_fixed[tau] if bound else bs * hi
+        g[0] = b0 * hk
+        g[1] = (a01 * b0 + b1) * hk
+        g[2] = (a02 * b0 + a12 * b1 + b2) * hk
+        g[3] = (a03 * b0 + a13 * b1 + a23 * b2 + b3) * hk
+        g[4] = u_fixed[tau] if bound else (bs - b0 * dz) * hi
+        t00 = n00 - b0 * b0 * hk
+        t01 = n01 - b0 * b1 * hk
+        t02 = n02 - b0 * b2 * hk
+        t03 = n03 - b0 * b3 * hk
+        t11 = n11 - b1 * b1 * hk
+        t12 = n12 - b1 * b2 * hk
+        t13 = n13 - b1 * b3 * hk
+        t22 = n22 - b2 * b2 * hk
+        t23 = n23 - b2 * b3 * hk
+        t33 = n33 - b3 * b3 * hk
+        e0 = m0 - b0 * mu - t00 * dz
+        e1 = m1 - b1 * mu - t01 * dz
+        e2 = m2 - b2 * mu - t02 * dz
+        e3 = m3 - b3 * mu - t03 * dz
         # P_tau = W + A' Pt A via the columns c_j = Pt A[:, j] (A is unit upper
         # triangular); only the entries of c_j that the upper triangle needs.
         c10 = a01 * t00 + t01
@@ -190,6 +207,20 @@ def riccati_gains(  # type: ignore[no-untyped-def]
         s1 = w1 * ref_row[tau, 0] + a01 * e0 + e1
         s2 = w2 * ref_row[tau, 1] + a02 * e0 + a12 * e1 + e2
         s3 = w3 * ref_row[tau, 2] + a03 * e0 + a13 * e1 + a23 * e2 + e3
+        g[10] = p00
+        g[11] = p01
+        g[12] = p02
+        g[13] = p03
+        g[14] = p11
+        g[15] = p12
+        g[16] = p13
+        g[17] = p22
+        g[18] = p23
+        g[19] = p33
+        g[20] = s0
+        g[21] = s1
+        g[22] = s2
+        g[23] = s3
 
 
 @njit(cache=True)
@@ -301,6 +332,122 @@ def solve_box(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def solve_box_dual(  # type: ignore[no-untyped-def]
+    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work,
+    stored,
+):  # fmt: skip
+    """Exact box-constrained plan (eq. 3 with bounds) by a dual active-set method.
+
+    The dual counterpart of :func:`solve_box` (after Goldfarb and Idnani): the
+    working set stays *dual* feasible (every bound input's multiplier has the
+    right sign) and the plan approaches the box. On entry ``u``, ``work[1]``
+    and ``work[2]`` hold the plan, input gradients and their rounding scale of
+    the working set ``fixed`` (the last primal-dual round's), and ``gains`` its
+    Riccati recursion if ``stored`` (each pass then recomputes the recursion only
+    from the last input whose bound changed, :func:`riccati_gains_from`). Bound inputs with
+    a wrong-signed multiplier are released first (repeated until none is left:
+    a dual-feasible start). Then, while a free input is outside the box, the
+    most violated one is moved onto its bound: the plan and the multipliers
+    are affine in that input's value, so the pass with it at the bound gives
+    the whole path; if a multiplier of the set changes sign on the way, the
+    plan stops there, that input is released, and the move goes on (a partial
+    step). On bang-bang plans, where the primal-dual rounds cycle, this adds
+    only the bounds the plan needs: a third of the passes the primal method
+    takes from the same set (it walks the overshooting free inputs onto the
+    box one pass at a time and releases them one by one). Each full step
+    raises the dual objective, so the method terminates; with ``4 N + 10``
+    passes as a guard. Returns the number of passes, -1 if it did not finish
+    (``u`` then holds the plan of ``fixed`` for the primal method to go on from);
+    on success ``u`` is the solution.
+    """
+    n = v_row.shape[0]
+    grad = work[1]
+    scale = work[2]
+    u_to = work[3]
+    grad_to = work[4]
+    scale_to = work[0]
+    span = hi - lo if math.isfinite(hi - lo) else 1.0
+    tol = _BOX_TOL * span
+    passes = 0
+    limit = 4 * n + 10
+    # The last input changed since ``gains`` was computed (n - 1: all of it again).
+    top = -1 if stored else n - 1
+    # A dual-feasible start: release every wrong-signed bound, until none is left.
+    while True:
+        released = False
+        for tau in range(n):
+            if fixed[tau] != 0:
+                wrong = -grad[tau] if fixed[tau] < 0 else grad[tau]
+                if wrong > _MULT_TOL * scale[tau]:
+                    fixed[tau] = 0
+                    top = max(top, tau)
+                    released = True
+        if not released:
+            break
+        if passes == limit:
+            return -1
+        riccati_gains_from(
+            top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
+        )
+        roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
+        top = -1
+        passes += 1
+    while True:
+        # The most violated free input, if any: otherwise u is the KKT point.
+        add = -1
+        worst = tol
+        for tau in range(n):
+            if fixed[tau] == 0:
+                violation = max(lo - u[tau], u[tau] - hi)
+                if violation > worst:
+                    add, worst = tau, violation
+        if add < 0:
+            return passes
+        bound = lo if u[add] < lo else hi
+        fixed[add] = -1 if bound == lo else 1
+        u_fixed[add] = bound
+        top = max(top, add)
+        while True:
+            if passes == limit:
+                fixed[add] = 0
+                riccati_gains(
+                    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
+                )
+                roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
+                return -1
+            riccati_gains_from(
+                top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
+            )
+            roll_out(v_row, ref_row, ts, r, beta, gains, x0, u_to, grad_to, scale_to)
+            top = -1
+            passes += 1
+            # Ratio test on the set's multipliers along the path (t from 0 to 1).
+            step = 1.0
+            drop = -1
+            for tau in range(n):
+                if fixed[tau] != 0 and tau != add:
+                    m0 = -grad[tau] if fixed[tau] < 0 else grad[tau]
+                    m1 = -grad_to[tau] if fixed[tau] < 0 else grad_to[tau]
+                    if m1 > _MULT_TOL * scale_to[tau] and m1 > m0:
+                        t = max(-m0 / (m1 - m0), 0.0)
+                        if t < step:
+                            step, drop = t, tau
+            if drop < 0:
+                for tau in range(n):
+                    u[tau] = u_to[tau]
+                    grad[tau] = grad_to[tau]
+                    scale[tau] = scale_to[tau]
+                break
+            # Partial step: stop where the multiplier of ``drop`` vanishes, release it.
+            for tau in range(n):
+                u[tau] += step * (u_to[tau] - u[tau])
+                grad[tau] += step * (grad_to[tau] - grad[tau])
+                scale[tau] = scale_to[tau]
+            fixed[drop] = 0
+            top = drop
+
+
+@njit(cache=True)
 def plan_bounded(  # type: ignore[no-untyped-def]
     v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work
 ):
@@ -340,11 +487,17 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
     scale = work[2]
     span = hi - lo if math.isfinite(hi - lo) else 1.0
     tol = _BOX_TOL * span
+    # The first pass here is whole (``gains`` holds nothing of this problem yet);
+    # later ones recompute the recursion only from the last input the round changed.
+    top = n - 1
     for it in range(first_round, _PDAS_ITERATIONS):
-        riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains)
+        riccati_gains_from(
+            top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
+        )
         roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
         last = it == _PDAS_ITERATIONS - 1
         changed = False
+        top = -1
         for tau in range(n):
             new = fixed[tau]
             if fixed[tau] == 0:
@@ -360,34 +513,29 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
             if new != fixed[tau]:
                 changed = True
                 if last:
-                    break  # keep the set that ``u`` belongs to for the primal method
+                    break  # keep the set that ``u`` belongs to for the dual method
+                top = tau
                 fixed[tau] = new
                 if new != 0:
                     u_fixed[tau] = lo if new < 0 else hi
         if not changed:
             return it + 1
     # Not settled (primal-dual active sets can cycle on these non-M-matrix
-    # Hessians, e.g. bang-bang plans): the primal method goes on from here.
-    its = solve_box(
-        v_row,
-        ref_row,
-        ts,
-        w0,
-        w1,
-        w2,
-        w3,
-        r,
-        beta,
-        wq,
-        lo,
-        hi,
-        x0,
-        u,
-        fixed,
-        u_fixed,
-        gains,
-        work,
-    )
+    # Hessians, e.g. bang-bang plans): the dual method goes on from this set,
+    # whose plan ``u`` and gradients the last round left; the primal method
+    # (which terminates) only if the dual one hits its guard.
+    # ``gains`` holds the last round's recursion unless the caller made every round.
+    stored = first_round < _PDAS_ITERATIONS
+    its = solve_box_dual(
+        v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed,
+        gains, work, stored,
+    )  # fmt: skip
+    if its < 0:
+        primal = solve_box(
+            v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed,
+            gains, work,
+        )  # fmt: skip
+        return -1 if primal < 0 else _PDAS_ITERATIONS + 4 * n + 10 + primal
     return -1 if its < 0 else _PDAS_ITERATIONS + its
 
 
@@ -423,8 +571,8 @@ def solve_plan(
     u = np.zeros(n)
     fixed = np.zeros(n, dtype=np.int8)
     u_fixed = np.zeros(n)
-    gains = np.empty((n, 10))
-    work = np.empty((3, n))
+    gains = np.empty((n, GAIN_COLUMNS))
+    work = np.empty((WORK_ROWS, n))
     passes = plan_bounded(
         v_row, ref_row, float(sample_time_s), w0, w1, w2, w3, r, float(decay), wq,
         float(u_min), float(u_max), x0, u, fixed, u_fixed, gains, work,

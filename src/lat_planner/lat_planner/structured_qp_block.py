@@ -51,6 +51,8 @@ from lat_planner.structured_qp import (
     _BOX_TOL,
     _MULT_TOL,
     _PDAS_ITERATIONS,
+    GAIN_COLUMNS,
+    WORK_ROWS,
     plan_bounded_from,
     step_model,
 )
@@ -116,8 +118,8 @@ def bounded_scratch(horizon_steps: int):  # type: ignore[no-untyped-def]
         np.zeros(n),
         np.zeros(n, dtype=np.int8),
         np.zeros(n),
-        np.zeros((n, 10)),
-        np.zeros((3, n)),
+        np.zeros((n, GAIN_COLUMNS)),
+        np.zeros((WORK_ROWS, n)),
         np.zeros(4),
         np.empty((0, 4)),
     )
@@ -308,61 +310,32 @@ def riccati_gains_block(v_row, ref_row, ts, buf, taus, rows):  # type: ignore[no
             gt[PB2 * L + j] = b2
             gt[PB3 * L + j] = b3
             gt[BS * L + j] = bs
-            fixed = gt[FIX * L + j] != 0.0
-            # Both branches of riccati_gains, then a select per lane (no branch,
-            # so the loop vectorises); each value is computed as the scalar form does.
+            # riccati_gains' one formula for free and bound inputs (selects, no
+            # branch, so the loop vectorises), operation for operation.
+            bound = gt[FIX * L + j] != 0.0
             uf = gt[UFIX * L + j]
-            c0 = B0 * uf + dz
-            c1 = B1 * uf
-            c2 = B2 * uf
-            c3 = B3 * uf
             hi = 1.0 / (buf[R * L + j] + B0 * b0 + B1 * b1 + B2 * b2 + B3 * b3)
-            bsh = bs * hi
-            ft00 = n00 - b0 * b0 * hi
-            ft01 = n01 - b0 * b1 * hi
-            ft02 = n02 - b0 * b2 * hi
-            ft03 = n03 - b0 * b3 * hi
-            ft11 = n11 - b1 * b1 * hi
-            ft12 = n12 - b1 * b2 * hi
-            ft13 = n13 - b1 * b3 * hi
-            ft22 = n22 - b2 * b2 * hi
-            ft23 = n23 - b2 * b3 * hi
-            ft33 = n33 - b3 * b3 * hi
-            gt[K0 * L + j] = 0.0 if fixed else b0 * hi
-            gt[K1 * L + j] = 0.0 if fixed else (a01 * b0 + b1) * hi
-            gt[K2 * L + j] = 0.0 if fixed else (a02 * b0 + a12 * b1 + b2) * hi
-            gt[K3 * L + j] = 0.0 if fixed else (a03 * b0 + a13 * b1 + a23 * b2 + b3) * hi
-            gt[F * L + j] = uf if fixed else (bs - b0 * dz) * hi
-            t00 = n00 if fixed else ft00
-            t01 = n01 if fixed else ft01
-            t02 = n02 if fixed else ft02
-            t03 = n03 if fixed else ft03
-            t11 = n11 if fixed else ft11
-            t12 = n12 if fixed else ft12
-            t13 = n13 if fixed else ft13
-            t22 = n22 if fixed else ft22
-            t23 = n23 if fixed else ft23
-            t33 = n33 if fixed else ft33
-            e0 = (
-                m0 - (n00 * c0 + n01 * c1 + n02 * c2 + n03 * c3)
-                if fixed
-                else m0 - b0 * bsh - ft00 * dz
-            )
-            e1 = (
-                m1 - (n01 * c0 + n11 * c1 + n12 * c2 + n13 * c3)
-                if fixed
-                else m1 - b1 * bsh - ft01 * dz
-            )
-            e2 = (
-                m2 - (n02 * c0 + n12 * c1 + n22 * c2 + n23 * c3)
-                if fixed
-                else m2 - b2 * bsh - ft02 * dz
-            )
-            e3 = (
-                m3 - (n03 * c0 + n13 * c1 + n23 * c2 + n33 * c3)
-                if fixed
-                else m3 - b3 * bsh - ft03 * dz
-            )
+            hk = 0.0 if bound else hi
+            mu = uf if bound else bs * hi
+            gt[K0 * L + j] = b0 * hk
+            gt[K1 * L + j] = (a01 * b0 + b1) * hk
+            gt[K2 * L + j] = (a02 * b0 + a12 * b1 + b2) * hk
+            gt[K3 * L + j] = (a03 * b0 + a13 * b1 + a23 * b2 + b3) * hk
+            gt[F * L + j] = uf if bound else (bs - b0 * dz) * hi
+            t00 = n00 - b0 * b0 * hk
+            t01 = n01 - b0 * b1 * hk
+            t02 = n02 - b0 * b2 * hk
+            t03 = n03 - b0 * b3 * hk
+            t11 = n11 - b1 * b1 * hk
+            t12 = n12 - b1 * b2 * hk
+            t13 = n13 - b1 * b3 * hk
+            t22 = n22 - b2 * b2 * hk
+            t23 = n23 - b2 * b3 * hk
+            t33 = n33 - b3 * b3 * hk
+            e0 = m0 - b0 * mu - t00 * dz
+            e1 = m1 - b1 * mu - t01 * dz
+            e2 = m2 - b2 * mu - t02 * dz
+            e3 = m3 - b3 * mu - t03 * dz
             _store_value(
                 buf, j, a01, a02, a03, a12, a13, a23, r0, r1, r2,
                 t00, t01, t02, t03, t11, t12, t13, t22, t23, t33, e0, e1, e2, e3,
@@ -425,34 +398,29 @@ def _update_working_sets(taus, rows, n, lo, hi, tol, last, pending, changed):  #
     free inputs outside the box join the set, bound inputs with a wrong-signed
     multiplier leave it; ``changed[j]`` says whether lane j's set changed. On the
     ``last`` round nothing is changed, so each set stays the one its plan belongs
-    to (for the primal method)."""
+    to (for the dual method). Written with selects, no branch, so the lane loop
+    vectorises (a lane that is not pending keeps its set)."""
     L = BLOCK
     for j in range(L):
         changed[j] = 0
     for tau in range(n):
         gt = taus[rows[tau]]
         for j in range(L):
-            if pending[j] == 0:
-                continue
             fx = gt[FIX * L + j]
-            new = fx
-            if fx == 0.0:
-                u = gt[U * L + j]
-                if u < lo - tol:
-                    new = -1.0
-                elif u > hi + tol:
-                    new = 1.0
-            elif fx < 0.0:
-                if gt[GRAD * L + j] < -_MULT_TOL * gt[SCALE * L + j]:
-                    new = 0.0
-            elif gt[GRAD * L + j] > _MULT_TOL * gt[SCALE * L + j]:
-                new = 0.0
-            if new != fx:
-                changed[j] = 1
-                if not last:
-                    gt[FIX * L + j] = new
-                    if new != 0.0:
-                        gt[UFIX * L + j] = lo if new < 0.0 else hi
+            u = gt[U * L + j]
+            limit = _MULT_TOL * gt[SCALE * L + j]
+            g = gt[GRAD * L + j]
+            free = fx == 0.0
+            release = (fx < 0.0 and g < -limit) or (fx > 0.0 and g > limit)
+            new = -1.0 if (free and u < lo - tol) else (1.0 if (free and u > hi + tol) else fx)
+            new = 0.0 if release else new
+            new = new if pending[j] != 0 else fx
+            changed[j] = 1 if new != fx else changed[j]
+            # A bound input's UFIX is its bound already, so writing it again is harmless.
+            gt[FIX * L + j] = fx if last else new
+            gt[UFIX * L + j] = (
+                gt[UFIX * L + j] if (last or new == 0.0) else (lo if new < 0.0 else hi)
+            )
 
 
 @njit(**_KERNEL)
@@ -503,6 +471,10 @@ def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, pas
                 u[tau] = gt[U * L + j]
                 fixed[tau] = np.int8(gt[FIX * L + j])
                 u_fixed[tau] = gt[UFIX * L + j]
+                # The dual method starts from the last round's gradients (rounds
+                # == _PDAS_ITERATIONS: that round left the set as it was).
+                work[1, tau] = gt[GRAD * L + j]
+                work[2, tau] = gt[SCALE * L + j]
             for q in range(4):
                 x[q] = buf[(X0 + q) * L + j]
             passes[j] = plan_bounded_from(

@@ -14,7 +14,13 @@ import re
 import lat_planner.structured_qp_block as sqb
 import numpy as np
 import pytest
-from lat_planner.structured_qp import NO_SCHEDULE, plan_bounded, riccati_gains
+from lat_planner.structured_qp import (
+    GAIN_COLUMNS,
+    NO_SCHEDULE,
+    WORK_ROWS,
+    plan_bounded,
+    riccati_gains,
+)
 from numba import njit
 
 from .conftest import random_problem
@@ -50,8 +56,8 @@ def scalar_plan(problem, cfp: np.ndarray, x0: np.ndarray, fixed=None):  # type: 
     u_fixed = np.where(fixed < 0, problem.u_min, problem.u_max).astype(np.float64)
     passes = plan_bounded(
         problem.speeds_mps, problem.reference, problem.sample_time_s, *cfp, NO_SCHEDULE,
-        problem.u_min, problem.u_max, x0, u, fixed, u_fixed, np.empty((n, 10)),
-        np.empty((3, n)),
+        problem.u_min, problem.u_max, x0, u, fixed, u_fixed, np.empty((n, GAIN_COLUMNS)),
+        np.empty((WORK_ROWS, n)),
     )  # fmt: skip
     return u, fixed, passes
 
@@ -69,7 +75,7 @@ def test_first_input_equals_the_scalar_riccati_gains(rng: np.random.Generator) -
         buf, _, _ = block_for(problem, cfps, states)
         sqb.first_input_block(problem.speeds_mps, problem.reference, problem.sample_time_s, buf)
         n = problem.horizon_steps
-        gains = np.empty((n, 10))
+        gains = np.empty((n, GAIN_COLUMNS))
         for j in range(L):
             riccati_gains(
                 problem.speeds_mps, problem.reference, problem.sample_time_s, *cfps[j],

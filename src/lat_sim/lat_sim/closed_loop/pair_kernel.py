@@ -16,7 +16,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from lat_planner.structured_qp import plan_bounded, riccati_gains, step_model
+from lat_planner.structured_qp import (
+    GAIN_COLUMNS,
+    WORK_ROWS,
+    plan_bounded,
+    riccati_gains,
+    step_model,
+)
 from numba import njit, prange
 
 # Status of a (candidate, section) pair after the kernel.
@@ -45,11 +51,11 @@ def simulate_pair(  # type: ignore[no-untyped-def]
     wq = np.empty((n + 1 if scheduled else 0, 4))
     q0, q1, q2, q3, qr = dq[0], dq[1], dq[2], dq[3], dq[4]
     bounded = lo > -np.inf or hi < np.inf
-    gains = np.empty((n, 10))
+    gains = np.empty((n, GAIN_COLUMNS))
     fixed = np.zeros(n, dtype=np.int8)
     u_fixed = np.zeros(n)
     u = np.empty(n)
-    work = np.empty((3, n))
+    work = np.empty((WORK_ROWS, n))
     xk = np.empty(4)
     x0, x1, x2, x3 = x_init[0], x_init[1], x_init[2], x_init[3]
     cost = 0.0
