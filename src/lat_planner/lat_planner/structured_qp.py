@@ -10,10 +10,12 @@ value ``V_tau(x) = beta^tau (x' P_tau x - 2 s_tau' x + const)``; the factor
 ``beta^tau`` is taken out so that ``P_tau``, ``s_tau`` obey the discounted
 recursion (no ``beta^N`` underflow for ``beta = 0.5``). Input bounds are
 handled exactly: primal-dual active-set rounds from a guessed active set
-(:func:`plan_bounded`), then a primal active-set method that terminates
-(:func:`solve_box`); every equality-constrained subproblem (some inputs fixed
-at a bound) is one more Riccati pass (a fixed input adds its known ``B u`` to
-the disturbance), and the Lagrange multipliers are the input gradients
+(:func:`plan_bounded`), then, where they cycle, a dual active-set method
+(:func:`solve_box_dual`, guarded by the primal one, :func:`solve_box`, which
+terminates); every equality-constrained subproblem (some inputs fixed at a
+bound) is one more Riccati pass (a fixed input adds its known ``B u`` to the
+disturbance; a pass after a change at input tau redoes only steps tau..0,
+:func:`riccati_gains_from`), and the Lagrange multipliers are the input gradients
 ``dJ_hat/du_tau = 2 beta^tau (R u_tau + B' (P_{tau+1} x_{tau+1} - s_{tau+1}))``.
 The result is the unique KKT point, the one ``qp_solver.OsqpSolver`` returns.
 
@@ -37,7 +39,7 @@ from numpy.typing import NDArray
 # far above rounding, so the method cannot cycle on noise.
 _BOX_TOL = 1e-12
 _MULT_TOL = 1e-10
-# Primal-dual active-set rounds before the primal method takes over.
+# Primal-dual active-set rounds before the dual method takes over.
 _PDAS_ITERATIONS = 5
 # Rows of the ``work`` array of the bounded solvers (N wide).
 WORK_ROWS = 5
@@ -459,8 +461,8 @@ def plan_bounded(  # type: ignore[no-untyped-def]
     multiplier has the wrong sign, until nothing changes, which is the KKT
     point. The guess is the previous step's active set shifted by one step,
     which is right for most steps of a receding horizon, so a step costs one
-    pass. Should the iterations cycle, the primal active-set method
-    (:func:`_solve_box`, which terminates) goes on from the last set. Returns the
+    pass. Should the iterations cycle, the dual active-set method
+    (:func:`solve_box_dual`) goes on from the last set. Returns the
     number of Riccati passes, -1 on failure; ``u`` receives the plan and
     ``fixed`` its active set.
     """
@@ -479,7 +481,8 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
     the rounds before itself with the same arithmetic (the vectorised block kernel,
     :mod:`lat_planner.structured_qp_block`): ``fixed``/``u_fixed`` hold the set the
     next round starts from; with ``first_round = _PDAS_ITERATIONS``, ``u`` is the
-    plan of that set and the primal method starts at once. Returns what
+    plan of that set, ``work[1]``/``work[2]`` its gradients, and the dual method
+    starts at once. Returns what
     ``plan_bounded`` returns (passes counted from round 0).
     """
     n = v_row.shape[0]

@@ -20,8 +20,9 @@ and the lane loops need one between their two buffers); and the row layout of
 emits 256-bit ``ymm`` code, its default preference for that CPU:
 ``vmulpd``/``vaddpd``/``vsubpd``/``vdivpd`` on 4 lanes, four registers per
 block, in the Riccati recursion (:func:`first_input_block`,
-:func:`riccati_gains_block`) and the roll-out (:func:`roll_out_block`); the
-set updates of the active-set rounds and the scalar fallback stay scalar.
+:func:`riccati_gains_block`) and the roll-out (:func:`roll_out_block`), and
+``vcmppd``/``vblendmpd`` in the set update of the active-set rounds
+(:func:`_update_working_sets`); the scalar fallback stays scalar.
 test_structured_qp_block checks the packed instructions. (512-bit code, with
 ``NUMBA_CPU_FEATURES`` set to the host's features plus ``-prefer-256-bit``,
 was about 20 % faster in a micro-benchmark; it is not set here, because it is
@@ -36,7 +37,7 @@ candidate: the primal-dual active-set rounds of
 working set per lane (lanes that have settled are recomputed with their
 unchanged set, which reproduces their plan), and the few lanes left unsettled
 go on alone in :func:`lat_planner.structured_qp.plan_bounded_from` (the same
-rounds, then the primal method), exactly as the scalar kernel.
+rounds, then the dual method), exactly as the scalar kernel.
 """
 
 from __future__ import annotations
@@ -433,7 +434,7 @@ def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, pas
     as that many scalar ones; the first round always runs vectorised, and most
     lanes settle in it: their guessed set was right). The lanes left go on
     alone from the same round in ``structured_qp.plan_bounded_from`` (the same
-    rounds, then the primal method), so each lane's plan is the scalar
+    rounds, then the dual method), so each lane's plan is the scalar
     kernel's. ``passes[j]`` receives lane j's Riccati passes as the scalar
     kernel counts them (-1: the active-set method failed); row ``U`` the plans,
     ``FIX`` and ``UFIX`` the active sets; ``scratch`` is :func:`bounded_scratch`'s

@@ -160,3 +160,17 @@ def test_lane_loops_are_vectorised(name: str, rng: np.random.Generator) -> None:
     assert len(packed) >= 30, f"{name}: {len(packed)} packed instructions"
     if name != "roll_out_block":
         assert re.search(r"\bvdivpd\s+[^\n]*%[yz]mm", asm), f"{name}: 1/h not vectorised"
+
+
+def test_the_set_update_is_vectorised(rng: np.random.Generator) -> None:
+    """Packed compares and selects (vcmppd; vblendvpd, or AVX-512's vblendmpd; on ymm or
+    zmm) in the compiled set update of the active-set rounds (no branch in its lane loop)."""
+    function = njit(error_model="numpy")(sqb._update_working_sets.py_func)
+    _, taus, rows = sqb.lane_buffers(30)
+    pending = np.ones(L, dtype=np.int64)
+    changed = np.zeros(L, dtype=np.int64)
+    function(taus, rows, 30, -2e-3, 2e-3, 1e-15, False, pending, changed)
+    asm = function.inspect_asm(function.signatures[0])
+    compares = re.findall(r"\bvcmp\w*pd\s[^\n]*%[yz]mm", asm)
+    selects = re.findall(r"\bvblend\w*pd\s[^\n]*%[yz]mm", asm)
+    assert len(compares) >= 8 and len(selects) >= 4, (len(compares), len(selects))

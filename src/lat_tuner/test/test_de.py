@@ -205,3 +205,20 @@ def test_an_interrupt_leaves_the_last_complete_generation(tmp_path: Path) -> Non
     with pytest.raises(KeyboardInterrupt):
         run_de(interrupted_in_generation_three, BOUNDS, X0, settings, checkpoint=path)
     assert read_checkpoint(path).generation == 2
+
+
+def test_a_diverged_member_does_not_make_the_population_converged() -> None:
+    """A candidate whose closed loop diverges costs the largest float; the spread of
+    such a generation overflows to inf, and scipy's rule inf <= tol * inf says
+    "converged" after the first generation. The search must go on until the
+    population's costs are really within tol."""
+
+    def half_diverges(population: np.ndarray) -> np.ndarray:
+        costs = 1.0 + 0.01 * (population[:, 4] - 0.7) ** 2
+        return np.where(population[:, 0] > 0.0, np.inf, costs)
+
+    outcome = run_de(half_diverges, BOUNDS, X0, DESettings(seed=3, popsize=3, maxiter=40))
+    assert not np.isfinite(outcome.history[0].mean_cost), "generation 1 must hold a diverged member"
+    assert outcome.converged
+    assert np.isfinite(outcome.history[-1].mean_cost)
+    assert len(outcome.history) > 1

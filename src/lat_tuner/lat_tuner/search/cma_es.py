@@ -14,7 +14,6 @@ generation, and the history's ``best_cost`` is that best so far.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -35,7 +34,7 @@ from lat_tuner.search.checkpoint import (
 )
 from lat_tuner.search.de import Objective, OnGeneration, search_identity
 from lat_tuner.search.outcome import SearchOutcome
-from lat_tuner.search.settings import CMAESSettings
+from lat_tuner.search.settings import CMAESSettings, spread_converged
 
 _WORST = np.finfo(np.float64).max
 
@@ -68,24 +67,11 @@ def check_resume_cmaes(
     _resumable(checkpoint, run, search_identity(bounds, x0, settings, identity))
 
 
-def _spread_converged(costs: NDArray[np.float64], settings: CMAESSettings) -> tuple[bool, float]:
-    """DE's rule on one generation: std <= atol + tol |mean|; and tol / (std / |mean|).
-
-    A generation with a diverged candidate (the largest float: its mean and
-    spread overflow to inf) has not converged, though inf <= inf."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        mean, spread = float(np.mean(costs)), float(np.std(costs))
-        converged = math.isfinite(spread) and spread <= settings.atol + settings.tol * abs(mean)
-        relative = spread / abs(mean) if mean != 0 else math.inf
-        convergence = settings.tol / (relative + np.finfo(float).eps)
-    return bool(converged), float(convergence)
-
-
 def _stop_reason(run: cmaes_state.CMAESRun, settings: CMAESSettings) -> str | None:
     """Why the search ends after the generation just told (None: it goes on)."""
     if run.optimizer.should_stop():  # also caches C's eigendecomposition for the next ask
         return "converged (cmaes's own stopping criterion, should_stop)"
-    if _spread_converged(run.costs, settings)[0]:
+    if spread_converged(run.costs, settings)[0]:
         return "converged (generation costs within tol)"
     return None
 
@@ -149,7 +135,7 @@ def run_cmaes(
             run.best_cost,
             mean,
             evaluations,
-            _spread_converged(run.costs, settings)[1],
+            spread_converged(run.costs, settings)[1],
             time.perf_counter() - start,
         )
         history.append(record)

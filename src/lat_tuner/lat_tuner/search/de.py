@@ -31,7 +31,7 @@ from lat_tuner.search.checkpoint import (
     write_checkpoint,
 )
 from lat_tuner.search.outcome import SearchOutcome
-from lat_tuner.search.settings import CMAESSettings, DESettings
+from lat_tuner.search.settings import CMAESSettings, DESettings, spread_converged
 
 Objective = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 OnGeneration = Callable[[Generation, NDArray[np.float64]], None]
@@ -130,8 +130,7 @@ def run_de(
         generation, evaluations, spent = data.generation, data.evaluations, data.elapsed_s
         history = list(data.history)
     start = time.perf_counter() - spent
-    with np.errstate(over="ignore", invalid="ignore"):
-        converged = bool(history) and bool(solver.converged())
+    converged = bool(history) and spread_converged(solver.population_energies, settings)[0]
     with solver:
         while generation < settings.maxiter and not converged:
             next(solver)
@@ -140,8 +139,7 @@ def run_de(
             # Diverged members cost the largest float: their mean and spread overflow to inf.
             with np.errstate(over="ignore", invalid="ignore"):
                 mean = float(np.mean(energies))
-                convergence = float(settings.tol / (solver.convergence + np.finfo(float).eps))
-                converged = bool(solver.converged())
+            converged, convergence = spread_converged(energies, settings)
             record = Generation(
                 generation,
                 float(energies[0]),

@@ -12,6 +12,9 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+
 from lat_tuner.errors import SettingsError
 
 STRATEGIES = (
@@ -118,6 +121,23 @@ def _check_common(settings: DESettings | CMAESSettings) -> None:
         value = getattr(settings, name)
         if not _is_real(value) or value < 0:
             raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def spread_converged(
+    costs: NDArray[np.float64], settings: DESettings | CMAESSettings
+) -> tuple[bool, float]:
+    """The stopping rule of both searches on one generation's costs (scipy's DE rule):
+    std <= atol + tol |mean|; and the convergence figure tol / (std / |mean|).
+
+    A generation with a diverged candidate (cost the largest float: its mean
+    and spread overflow to inf) has not converged, though inf <= inf holds
+    (scipy's own ``converged()`` says it has, and would end the search)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean, spread = float(np.mean(costs)), float(np.std(costs))
+        converged = math.isfinite(spread) and spread <= settings.atol + settings.tol * abs(mean)
+        relative = spread / abs(mean) if mean != 0 else math.inf
+        convergence = settings.tol / (relative + np.finfo(float).eps)
+    return bool(converged), float(convergence)
 
 
 CMAES_SEED_LIMIT = 2**32  # cmaes seeds numpy's RandomState: 0 <= seed < 2**32
