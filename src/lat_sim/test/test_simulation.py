@@ -9,6 +9,7 @@ from lat_planner.mpc import plan_step
 from lat_planner.qp_solver import QPSolution
 from lat_planner.vehicle_model import discrete_model
 from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
+from lat_sim.bench.bench_data import evaluator_sections
 from lat_sim.closed_loop.cost import closed_loop_cost
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.section import PreparedSection
@@ -254,3 +255,25 @@ def test_every_plan_is_kept_when_asked() -> None:
     result = simulate_section(section, SET_A.as_planner_parameters(), plans=plans)
     assert len(plans) == section.steps - 1
     np.testing.assert_array_equal([p.inputs[0] for p in plans], result.inputs)
+
+
+@pytest.mark.parametrize("bound", [np.inf, 2e-3])
+def test_the_structured_closed_loop_equals_the_osqp_one(bound: float) -> None:
+    """simulate_section(..., structured=True) (what the report runs) plans as OSQP does:
+    states and inputs to 1e-9 of their scale (the node's plan contract), bounds active
+    on part of the steps."""
+    section = evaluator_sections(7, 1, u_bound=bound)[0]
+    cfp = SET_A.as_planner_parameters()
+    osqp = simulate_section(section, cfp)
+    structured = simulate_section(section, cfp, structured=True)
+    if np.isfinite(bound):
+        assert np.mean(np.abs(osqp.inputs) >= bound * (1 - 1e-9)) > 0.05
+    for got, expected in zip(structured[:2], osqp[:2], strict=True):
+        scale = np.max(np.abs(expected), axis=0)
+        assert np.all(np.abs(got - expected) <= 1e-9 * scale)
+
+
+def test_a_structured_closed_loop_takes_no_qp_solver() -> None:
+    section = evaluator_sections(7, 1)[0]
+    with pytest.raises(ValueError, match="takes no QP solver"):
+        simulate_section(section, SET_A.as_planner_parameters(), object(), structured=True)  # type: ignore[arg-type]

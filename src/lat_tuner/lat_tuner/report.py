@@ -146,7 +146,10 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
 def closed_loops(
     sections: Sequence[PreparedSection], cfp: CostFunctionParameters
 ) -> list[ClosedLoopResult]:
-    return [simulate_section(s, cfp) for s in sections]
+    """The report's closed loops (trajectories, driving dynamics, plots), planned by the
+    structured solver: OSQP's plans to 1e-9 (test_simulation), 40x faster, which was
+    most of a paper-size ``tune`` command's time outside the search."""
+    return [simulate_section(s, cfp, structured=True) for s in sections]
 
 
 def section_drives(

@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 from lat_planner.errors import QPSolveError
-from lat_planner.mpc import Plan, plan_step
+from lat_planner.mpc import Plan, plan_step, plan_step_structured
 from lat_planner.qp import PlanningProblem
 from lat_planner.qp_solver import QPSolver
 from lat_planner.vehicle_model import discrete_model
@@ -83,13 +83,25 @@ def simulate_section(
     cfp: PlannerWeights,
     solver: QPSolver | None = None,
     plans: list[Plan] | None = None,
+    structured: bool = False,
 ) -> ClosedLoopResult:
     """The reference closed loop: the planner core (eq. 3, OSQP by default) at every step
-    from :func:`planning_problem`; every plan is appended to ``plans`` if given."""
+    from :func:`planning_problem`; every plan is appended to ``plans`` if given.
+
+    ``structured``: plan with :func:`lat_planner.mpc.plan_step_structured` (the Riccati
+    recursion with an exact active set, the planner node's ``qp_solver: riccati``)
+    instead of a QP solver: the same plans to 1e-9, tens of times faster."""
+    if structured and solver is not None:
+        raise ValueError("a structured closed loop takes no QP solver")
 
     def first_input(k: int, state: NDArray[np.float64]) -> float:
         try:
-            plan = plan_step(planning_problem(section, k, state), cfp, solver, step=k)
+            problem = planning_problem(section, k, state)
+            plan = (
+                plan_step_structured(problem, cfp, step=k)
+                if structured
+                else plan_step(problem, cfp, solver, step=k)
+            )
         except QPSolveError as err:
             raise EvaluationError(
                 f"section {section.name!r}, step {k} (t={section.t[k]:.3f} s): {err}"
