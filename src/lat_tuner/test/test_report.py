@@ -112,6 +112,17 @@ DYNAMICS_FIELDS = {
 SIGNAL_FIELDS = {"rms", "p95_abs", "error_rms", "error_p95_abs", "desired_rms", "desired_p95_abs"}
 
 
+def flat(figures: dict, prefix: str = "") -> dict[str, object]:
+    """A nested report block as one level of ``a.b.c`` keys (for pytest.approx)."""
+    out: dict[str, object] = {}
+    for key, value in figures.items():
+        if isinstance(value, dict):
+            out.update(flat(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
+
+
 @pytest.fixture(scope="module")
 def written(tmp_path_factory: pytest.TempPathFactory, tuned: tuple) -> tuple[Path, dict]:
     result, data = tuned
@@ -138,13 +149,16 @@ def test_the_report_carries_the_driving_dynamics_of_both_planners_on_train_and_t
             assert set(got) == DYNAMICS_FIELDS
             assert set(got["lateral_acceleration_mps2"]) == SIGNAL_FIELDS
             assert set(got["lateral_jerk_mps3"]) == SIGNAL_FIELDS
-            # The same closed loop, the same figures (computed here independently).
+            # The same closed loop (here with OSQP, the report's with the structured
+            # solver: plans equal to 1e-9), the same figures, computed independently.
             drives = [section_dynamics(s, simulate_section(s, cfp)) for s in sections]
-            assert got == json.loads(json.dumps(driving_dynamics(drives).as_json()))
+            expected = json.loads(json.dumps(driving_dynamics(drives).as_json()))
+            assert flat(got) == pytest.approx(flat(expected), rel=1e-9, abs=1e-12)
             assert got["rows"] == sum(s.steps - 1 for s in sections)
             assert got["duration_s"] == pytest.approx(report["data"][f"{split}_duration_s"])
             first = figures["sections"][0][planner]
-            assert first == json.loads(json.dumps(driving_dynamics(drives[:1]).as_json()))
+            expected = json.loads(json.dumps(driving_dynamics(drives[:1]).as_json()))
+            assert flat(first) == pytest.approx(flat(expected), rel=1e-9, abs=1e-12)
     # The planners drive differently; the desired drive is the same for both.
     a, b = dynamics["test"]["dcfp_planner"], dynamics["test"]["tuned_planner"]
     assert a["lateral_jerk_mps3"]["rms"] != b["lateral_jerk_mps3"]["rms"]
