@@ -253,6 +253,18 @@ def roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, grad_scale):  # ty
 
 
 @njit(cache=True)
+def solve_with_set(  # type: ignore[no-untyped-def]
+    top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains, x0, u, grad,
+    scale,
+):  # fmt: skip
+    """One Riccati pass: the plan ``u`` of the working set ``fixed`` from ``x0``, with its
+    input gradients and their rounding scale (:func:`riccati_gains_from` from ``top``,
+    then :func:`roll_out`)."""
+    riccati_gains_from(top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains)
+    roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
+
+
+@njit(cache=True)
 def solve_box(  # type: ignore[no-untyped-def]
     v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work
 ):
@@ -287,8 +299,10 @@ def solve_box(  # type: ignore[no-untyped-def]
             u[tau] = hi
             u_fixed[tau] = hi
     for it in range(4 * n + 10):
-        riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains)
-        roll_out(v_row, ref_row, ts, r, beta, gains, x0, ueq, grad, scale)
+        solve_with_set(
+            n - 1, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains,
+            x0, ueq, grad, scale,
+        )  # fmt: skip
         # Ratio test along u -> ueq for the free inputs.
         alpha = 1.0
         block = -1
@@ -388,10 +402,10 @@ def solve_box_dual(  # type: ignore[no-untyped-def]
             break
         if passes == limit:
             return -1
-        riccati_gains_from(
-            top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
-        )
-        roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
+        solve_with_set(
+            top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains, x0,
+            u, grad, scale,
+        )  # fmt: skip
         top = -1
         passes += 1
     while True:
@@ -412,15 +426,15 @@ def solve_box_dual(  # type: ignore[no-untyped-def]
         while True:
             if passes == limit:
                 fixed[add] = 0
-                riccati_gains(
-                    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
-                )
-                roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
+                solve_with_set(
+                    n - 1, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains,
+                    x0, u, grad, scale,
+                )  # fmt: skip
                 return -1
-            riccati_gains_from(
-                top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
-            )
-            roll_out(v_row, ref_row, ts, r, beta, gains, x0, u_to, grad_to, scale_to)
+            solve_with_set(
+                top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains, x0,
+                u_to, grad_to, scale_to,
+            )  # fmt: skip
             top = -1
             passes += 1
             # Ratio test on the set's multipliers along the path (t from 0 to 1).
@@ -494,10 +508,10 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
     # later ones recompute the recursion only from the last input the round changed.
     top = n - 1
     for it in range(first_round, _PDAS_ITERATIONS):
-        riccati_gains_from(
-            top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
-        )
-        roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, scale)
+        solve_with_set(
+            top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains, x0,
+            u, grad, scale,
+        )  # fmt: skip
         last = it == _PDAS_ITERATIONS - 1
         changed = False
         top = -1
