@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lat_planner.errors import QPSolveError
-from lat_planner.qp import PlanningProblem, condense, planned_states
+from lat_planner.qp import PlanningProblem, condense, planned_states, predict_states
 from lat_planner.qp_solver import SOLVED, OsqpSolver, QPSolver
 from lat_planner.structured_qp import rollout_states, solve_plan
 from lat_planner.weights import PlannerWeights, SpeedScheduledCFP
@@ -44,7 +44,8 @@ def plan_step(
         raise QPSolveError(
             "invalid bounds", step, f"u_min={problem.u_min!r} must be < u_max={problem.u_max!r}"
         )
-    solution = (solver or OsqpSolver()).solve(condense(problem, cfp))
+    prediction = predict_states(problem)  # for the QP and the planned states
+    solution = (solver or OsqpSolver()).solve(condense(problem, cfp, prediction))
     if solution.status != SOLVED:
         raise QPSolveError(solution.status, step)
     # The solver's box may be met only to its tolerance; clip so the plan
@@ -52,7 +53,7 @@ def plan_step(
     inputs = np.clip(solution.inputs, problem.u_min, problem.u_max)
     return Plan(
         inputs,
-        planned_states(problem, inputs),
+        planned_states(problem, inputs, prediction),
         solution.status,
         solution.iterations,
         solution.solve_time_s,

@@ -89,11 +89,15 @@ def predict_states(problem: PlanningProblem) -> StatePrediction:
     return StatePrediction(free, gain)
 
 
-def condense(problem: PlanningProblem, cfp: PlannerWeights) -> CondensedQP:
-    """H, g and the input bounds of eq. 3 for one planning step."""
+def condense(
+    problem: PlanningProblem, cfp: PlannerWeights, prediction: StatePrediction | None = None
+) -> CondensedQP:
+    """H, g and the input bounds of eq. 3 for one planning step (``prediction``: the
+    problem's :func:`predict_states`, if the caller has it already)."""
     n = problem.horizon_steps
     state_weights, input_weights = cfp.horizon_weights(n, problem.speeds_mps)
-    prediction = predict_states(problem)
+    if prediction is None:
+        prediction = predict_states(problem)
     error = prediction.free - problem.desired_states()
     root_state = np.sqrt(state_weights)
     root = np.vstack(
@@ -110,9 +114,15 @@ def condense(problem: PlanningProblem, cfp: PlannerWeights) -> CondensedQP:
     return CondensedQP(hessian, gradient, lower, upper, root, target)
 
 
-def planned_states(problem: PlanningProblem, inputs: NDArray[np.float64]) -> NDArray[np.float64]:
-    """States x_hat_{k..k+N} that ``inputs`` produce from the problem's initial state."""
-    prediction = predict_states(problem)
+def planned_states(
+    problem: PlanningProblem,
+    inputs: NDArray[np.float64],
+    prediction: StatePrediction | None = None,
+) -> NDArray[np.float64]:
+    """States x_hat_{k..k+N} that ``inputs`` produce from the problem's initial state
+    (``prediction``: the problem's :func:`predict_states`, if the caller has it already)."""
+    if prediction is None:
+        prediction = predict_states(problem)
     return prediction.free + prediction.gain @ inputs
 
 

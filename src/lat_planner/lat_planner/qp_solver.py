@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import NamedTuple, Protocol
 
@@ -110,6 +111,28 @@ def bounded_least_squares(qp: CondensedQP) -> tuple[NDArray[np.float64], bool]:
     return np.asarray(result.x, dtype=np.float64), bool(result.status >= 1)
 
 
+@functools.cache
+def osqp_algebra() -> str:
+    """OSQP's default linear-algebra backend, looked up once. ``osqp.OSQP()`` without an
+    ``algebra`` looks it up on every construction by importing the optional backends
+    first (``osqp_cuda``, ``osqp_mkl``): where they are absent, two failed imports, each a
+    search of ``sys.path``, per planning step (a fifth of a closed loop's time)."""
+    return osqp.default_algebra()
+
+
+@functools.cache
+def _upper_triangle_pattern(
+    n: int,
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.int32], NDArray[np.int32]]:
+    """Every entry of the upper triangle of an ``n`` by ``n`` matrix in column-major
+    (CSC) order: rows, columns, and the CSC row indices and column pointers."""
+    rows, cols = np.triu_indices(n)
+    order = np.lexsort((rows, cols))
+    rows, cols = rows[order], cols[order]
+    indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))]).astype(np.int32)
+    return rows, cols, rows.astype(np.int32), indptr
+
+
 class OsqpSolver:
     """OSQP on the Jacobi-scaled QP, then the exact active-set solution.
 
@@ -126,14 +149,14 @@ class OsqpSolver:
         scaled_hessian = qp.hessian * scale[:, None] * scale[None, :]
         # Keep every upper-triangular entry (also exact zeros) so the pattern
         # is the same for every problem of this size.
-        rows, cols = np.triu_indices(n)
-        order = np.lexsort((rows, cols))
-        rows, cols = rows[order], cols[order]
-        hessian = sparse.csc_matrix((2.0 * scaled_hessian[rows, cols], (rows, cols)), shape=(n, n))
+        rows, cols, indices, indptr = _upper_triangle_pattern(n)
+        hessian = sparse.csc_matrix(
+            (2.0 * scaled_hessian[rows, cols], indices, indptr), shape=(n, n)
+        )
         start = time.perf_counter()
         if not (np.all(np.isfinite(qp.hessian)) and np.all(np.isfinite(qp.gradient))):
             return QPSolution(np.full(n, np.nan), "non-finite QP data", 0, 0.0, "not run")
-        solver = osqp.OSQP()
+        solver = osqp.OSQP(algebra=osqp_algebra())
         try:
             solver.setup(
                 hessian,
