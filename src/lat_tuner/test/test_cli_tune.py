@@ -15,8 +15,10 @@ from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.section import load_sections, save_section
 from lat_tuner.cli import tune as tune_cli
 from lat_tuner.paper_sets import paper_dcfp
+from lat_tuner.report import summarize, write_markdown, write_params_file
 from lat_tuner.search import CMAESSettings, DESettings
 from lat_tuner.search.checkpoint import read_checkpoint
+from lat_tuner.search.problem import scaled_like
 
 Calls = dict[str, list[dict[str, object]]]
 
@@ -33,14 +35,59 @@ class Spy:
         return self.function(*args, **kwargs)  # type: ignore[operator]
 
 
+def summary_outputs(out: Path, result: object, data: object, plots: bool = True) -> dict:
+    """``write_outputs`` without its closed loops: tuned.yaml, and report.json and report.md
+    of the real summary (costs, optimizer, settings, seed, backend, data), but no driving
+    dynamics, deviations or plots. Those are a second of reference (OSQP) closed loops per
+    run and do not depend on any option but --no-plots; test_report.py tests them, and
+    ``real_run`` (below) and the --test-fraction 0 test run the CLI with the real
+    ``write_outputs``."""
+    out.mkdir(parents=True, exist_ok=True)
+    report = summarize(result, data)  # type: ignore[arg-type]
+    tuned = scaled_like(result.tuned_cfp, result.dcfp)  # type: ignore[attr-defined]
+    write_params_file(out / "tuned.yaml", tuned, data.train)  # type: ignore[attr-defined]
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_markdown(out / "report.md", report)
+    return report
+
+
 @pytest.fixture
-def spies(monkeypatch: pytest.MonkeyPatch) -> dict[str, Spy]:
-    """tune, load_tuning_data and write_outputs as the CLI calls them, recorded."""
+def quick_outputs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The CLI writes its outputs by :func:`summary_outputs`: for the tests of what the
+    options reach, which stop at the report's summary."""
+    monkeypatch.setattr(tune_cli, "write_outputs", summary_outputs)
+
+
+def _spy_on(monkeypatch: pytest.MonkeyPatch) -> dict[str, Spy]:
     out = {}
     for name in ("tune", "load_tuning_data", "write_outputs"):
         out[name] = Spy(getattr(tune_cli, name))
         monkeypatch.setattr(tune_cli, name, out[name])
     return out
+
+
+@pytest.fixture
+def spies(monkeypatch: pytest.MonkeyPatch, quick_outputs: None) -> dict[str, Spy]:
+    """tune, load_tuning_data and write_outputs as the CLI calls them, recorded
+    (write_outputs: :func:`summary_outputs`)."""
+    return _spy_on(monkeypatch)
+
+
+@pytest.fixture(scope="module")
+def real_run(
+    tmp_path_factory: pytest.TempPathFactory, small_data: tuple
+) -> tuple[Path, Path, dict[str, Spy]]:
+    """One run of the CLI with the quick defaults of ``_args`` and everything real (the
+    outputs by write_outputs), for the tests that read what it left: (data, out, spies)."""
+    root = tmp_path_factory.mktemp("real_run")
+    for group, sections in zip(("train", "test"), small_data, strict=True):
+        for section in sections:
+            save_section(section, root / "data" / group / f"{section.name}.npz")
+    out = root / "deep" / "out"
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        spied = _spy_on(monkeypatch)
+        assert tune_cli.main(_args(root / "data", out)) == 0
+    return root / "data", out, spied
 
 
 def _args(prepared: Path, out: Path, **options: str | None) -> list[str]:
@@ -166,7 +213,7 @@ def test_optimizer_chooses_the_search_and_the_report_names_it(
 
 
 def test_a_checkpoint_of_the_other_optimizer_is_refused(
-    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, quick_outputs: None
 ) -> None:
     out = tmp_path / "o"
     tune_cli.main(_args(prepared, out))
@@ -211,11 +258,8 @@ def test_dcfp_reaches_tune(
     assert _report(tmp_path / "o")["dcfp"] == asdict(expected)  # type: ignore[call-overload]
 
 
-def test_out_holds_every_output_and_the_checkpoint(
-    prepared: Path, tmp_path: Path, spies: dict[str, Spy]
-) -> None:
-    out = tmp_path / "deep" / "out"
-    tune_cli.main(_args(prepared, out))
+def test_out_holds_every_output_and_the_checkpoint(real_run: tuple) -> None:
+    _, out, spies = real_run  # --out deep/out: made with its parents
     assert {p.name for p in out.iterdir()} == {
         "tuned.yaml",
         "report.json",
@@ -225,16 +269,22 @@ def test_out_holds_every_output_and_the_checkpoint(
     ((_, kwargs),) = spies["tune"].calls
     assert kwargs["checkpoint"] == out / "checkpoint.npz"
     assert spies["write_outputs"].calls[0][0][0] == out
+    # The real write_outputs: with the closed loops' figures of both planners.
+    report = _report(out)
+    assert set(report["driving_dynamics"]) == {"definitions", "train", "test"}
+    assert set(report["deviations"]) == {"dcfp_planner", "tuned_planner"}
 
 
-def test_backend_reaches_make_backend(prepared: Path, tmp_path: Path, backend_calls: Calls) -> None:
+def test_backend_reaches_make_backend(
+    prepared: Path, tmp_path: Path, backend_calls: Calls, quick_outputs: None
+) -> None:
     tune_cli.main(_args(prepared, tmp_path / "o", backend="reference"))
     assert len(backend_calls["reference"]) == 1
     assert _report(tmp_path / "o")["backend"] == "reference"
 
 
 def test_scheduler_reaches_the_dask_backend(
-    prepared: Path, tmp_path: Path, backend_calls: Calls
+    prepared: Path, tmp_path: Path, backend_calls: Calls, quick_outputs: None
 ) -> None:
     tune_cli.main(_args(prepared, tmp_path / "o", backend="dask", scheduler="tcp://10.9.8.7:8786"))
     assert backend_calls["dask"] == [
@@ -244,14 +294,14 @@ def test_scheduler_reaches_the_dask_backend(
 
 
 def test_workers_reach_the_dask_backend(
-    prepared: Path, tmp_path: Path, backend_calls: Calls
+    prepared: Path, tmp_path: Path, backend_calls: Calls, quick_outputs: None
 ) -> None:
     tune_cli.main(_args(prepared, tmp_path / "o", backend="dask", workers="3"))
     assert backend_calls["dask"] == [{"args": (), "scheduler": None, "workers": 3}]
 
 
 def test_workers_reach_the_ros_backend(
-    prepared: Path, tmp_path: Path, backend_calls: Calls
+    prepared: Path, tmp_path: Path, backend_calls: Calls, quick_outputs: None
 ) -> None:
     tune_cli.main(_args(prepared, tmp_path / "o", backend="ros", workers="2"))
     assert backend_calls["ros"] == [{"args": (), "workers": 2}]
@@ -279,7 +329,7 @@ def test_resume_reaches_tune(prepared: Path, tmp_path: Path, spies: dict[str, Sp
 
 
 def test_speed_bands_reach_the_schedule_and_its_report(
-    tmp_path: Path, capsys: pytest.CaptureFixture
+    tmp_path: Path, capsys: pytest.CaptureFixture, quick_outputs: None
 ) -> None:
     from lat_sim.data.synthetic import random_sections
 
@@ -305,14 +355,17 @@ def test_speed_bands_reach_the_schedule_and_its_report(
     assert "speed schedule: won" in capsys.readouterr().out
 
 
-def test_no_plots_leaves_the_plot_out(prepared: Path, tmp_path: Path) -> None:
-    tune_cli.main(_args(prepared, tmp_path / "o"))
-    assert "plots" not in _report(tmp_path / "o")
-    assert not list((tmp_path / "o").glob("*.png"))
+def test_no_plots_leaves_the_plot_out(real_run: tuple) -> None:
+    _, out, spies = real_run  # _args gives --no-plots
+    ((_, kwargs),) = spies["write_outputs"].calls
+    assert kwargs["plots"] is False
+    report = _report(out)
+    assert "plots" not in report and "plot" not in report["driving_dynamics"]
+    assert not list(out.glob("*.png"))
 
 
 def test_quiet_silences_the_progress_bar(
-    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, quick_outputs: None
 ) -> None:
     tune_cli.main(_args(prepared, tmp_path / "a", quiet=None))
     assert "DE" in capsys.readouterr().err
@@ -394,7 +447,11 @@ def test_bad_input_is_one_line_on_stderr(
 
 
 def test_a_damaged_checkpoint_is_refused_before_the_backend_starts(
-    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, backend_calls: Calls
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    backend_calls: Calls,
+    quick_outputs: None,
 ) -> None:
     out = tmp_path / "o"
     args = _args(prepared, out, backend="dask", workers="2")
@@ -409,7 +466,7 @@ def test_a_damaged_checkpoint_is_refused_before_the_backend_starts(
 
 
 def test_a_checkpoint_of_other_settings_is_refused(
-    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, quick_outputs: None
 ) -> None:
     out = tmp_path / "o"
     tune_cli.main(_args(prepared, out))
@@ -486,7 +543,7 @@ def test_a_sigkilled_tuning_resumes_to_the_uninterrupted_result(
 
 
 def test_validate_ros_reaches_the_validation_and_the_report(
-    prepared: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    prepared: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, quick_outputs: None
 ) -> None:
     import lat_tuner.validation as validation
 
@@ -561,7 +618,7 @@ def test_a_second_tuning_into_the_same_out_is_refused_naming_the_first(
 
 
 def test_a_run_without_resume_keeps_another_runs_checkpoint(
-    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, quick_outputs: None
 ) -> None:
     out = tmp_path / "o"
     tune_cli.main(_args(prepared, out))
