@@ -2,6 +2,7 @@
 
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -97,7 +98,7 @@ def test_a_run_stopped_and_resumed_equals_the_uninterrupted_run_bit_for_bit(
 
 
 # A process that runs a CMA-ES search with a checkpoint and copies every
-# generation's checkpoint to gen_<k>.npz: argv out-folder, "fresh" or "resume".
+# generation's checkpoint to gen_<k>.npz: argv out-folder.
 CHILD = """
 import shutil, sys, time
 from pathlib import Path
@@ -105,7 +106,7 @@ import numpy as np
 from lat_tuner.search import CMAESSettings, run_cmaes
 from lat_tuner.search.problem import BOUNDS
 
-out, mode = Path(sys.argv[1]), sys.argv[2]
+out = Path(sys.argv[1])
 
 def slow_rugged(population):
     time.sleep(0.02)  # time for the parent to kill between generations
@@ -117,12 +118,25 @@ def keep(record, best):
 
 settings = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)
 run_cmaes(slow_rugged, BOUNDS, np.array([0.0, 0.0, 0.0, 0.0, 1.0]), settings,
-          on_generation=keep, checkpoint=out / "checkpoint.npz", resume=mode == "resume")
+          on_generation=keep, checkpoint=out / "checkpoint.npz")
 """
+CHILD_SETTINGS = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)  # the child's
 
 
-def _child(out: Path, mode: str) -> list[str]:
-    return [sys.executable, "-c", CHILD, str(out), mode]
+def _child(out: Path) -> list[str]:
+    return [sys.executable, "-c", CHILD, str(out)]
+
+
+def _run_here(out: Path, resume: bool) -> None:
+    """The child's search (the same cost, without the sleep) in this process."""
+
+    def keep(record: Generation, best: np.ndarray) -> None:
+        shutil.copy(out / "checkpoint.npz", out / f"gen_{record.generation:03d}.npz")
+
+    checkpoint = out / "checkpoint.npz"
+    run_cmaes(
+        rugged, BOUNDS, X0, CHILD_SETTINGS, on_generation=keep, checkpoint=checkpoint, resume=resume
+    )
 
 
 def _generations(out: Path) -> dict[int, dict[str, np.ndarray]]:
@@ -134,32 +148,50 @@ def _generations(out: Path) -> dict[int, dict[str, np.ndarray]]:
 
 
 def test_a_sigkilled_search_resumes_bit_for_bit_at_every_kill_point(tmp_path: Path) -> None:
-    full = tmp_path / "full"
+    """Three children, started together (an interpreter's start is most of a child's
+    time), each SIGKILLed once its checkpoint holds its generation; each resumes here."""
+    kill_points = (1, 5, 11)
+    cuts = {kill_at: tmp_path / f"cut{kill_at}" for kill_at in kill_points}
+    processes = {}
+    for kill_at, cut in cuts.items():
+        cut.mkdir()
+        processes[kill_at] = subprocess.Popen(_child(cut), stderr=subprocess.PIPE)
+    full = tmp_path / "full"  # uninterrupted, meanwhile
     full.mkdir()
-    subprocess.run(_child(full, "fresh"), check=True, capture_output=True)
+    _run_here(full, resume=False)
     expected = _generations(full)
     assert sorted(expected) == list(range(1, 17))
     final = read_checkpoint(full / "checkpoint.npz")
-    for kill_at in (1, 5, 11):
-        cut = tmp_path / f"cut{kill_at}"
-        cut.mkdir()
-        process = subprocess.Popen(_child(cut, "fresh"), stderr=subprocess.PIPE)
-        checkpoint, deadline = cut / "checkpoint.npz", time.monotonic() + 60
-        while process.poll() is None and time.monotonic() < deadline:
+    deadline = time.monotonic() + 60
+    running = dict(processes)
+    while running and time.monotonic() < deadline:
+        for kill_at, process in list(running.items()):
+            checkpoint = cuts[kill_at] / "checkpoint.npz"
+            if process.poll() is not None:
+                del running[kill_at]  # ended on its own: fails below
+                continue
             try:
                 if checkpoint.is_file() and read_checkpoint(checkpoint).generation >= kill_at:
                     os.kill(process.pid, signal.SIGKILL)
-                    break
+                    del running[kill_at]
             except CheckpointError:  # pragma: no cover - never a partial file: replaced whole
                 raise
-            time.sleep(0.002)
-        assert process.wait(30) == -signal.SIGKILL, "the search ended before it was killed"
+        time.sleep(0.002)
+    for process in processes.values():
+        returncode = process.wait(30)
+        stderr = process.stderr.read().decode() if process.stderr else ""
+        assert returncode == -signal.SIGKILL, f"the search ended before it was killed: {stderr}"
+    for kill_at, cut in cuts.items():
+        checkpoint = cut / "checkpoint.npz"
         saved = read_checkpoint(checkpoint)  # the kill left a whole checkpoint
         assert kill_at <= saved.generation < 16
         # The killed generation's copy may not have been made: the checkpoint is it.
         (cut / f"gen_{saved.generation:03d}.npz").write_bytes(checkpoint.read_bytes())
-        resumed = subprocess.run(_child(cut, "resume"), capture_output=True, text=True)
-        assert resumed.returncode == 0, resumed.stderr
+        # The killed child's generations are the uninterrupted run's so far.
+        _assert_same_generations(
+            _generations(cut), {g: expected[g] for g in range(1, saved.generation + 1)}
+        )
+        _run_here(cut, resume=True)
         _assert_same_generations(_generations(cut), expected)
         back = read_checkpoint(checkpoint)
         assert _without_time(back.history) == _without_time(final.history)
