@@ -11,6 +11,7 @@ from lat_planner.weights import CostFunctionParameters
 from lat_sim.closed_loop.driving_dynamics import driving_dynamics, section_dynamics
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
+from lat_sim.data.synthetic import random_sections
 from lat_tuner.backends.base import InProcessBackend
 from lat_tuner.data import TuningData, fingerprint
 from lat_tuner.paper_sets import paper_dcfp
@@ -29,8 +30,17 @@ from lat_tuner.tune import TuneResult, tune
 
 
 @pytest.fixture(scope="module")
-def tuned(small_data: tuple) -> tuple[TuneResult, TuningData]:
-    train, test = small_data
+def report_data() -> tuple[list, list]:
+    """Three training and two test sections with noisy lane estimates, shorter than
+    ``small_data``: the report's reference (OSQP) closed loops, of both planners on every
+    section, are most of these tests' time, and nothing here depends on the lengths."""
+    sections = random_sections(11, 5, duration_s=(4.0, 6.0))
+    return sections[:3], sections[3:]
+
+
+@pytest.fixture(scope="module")
+def tuned(report_data: tuple) -> tuple[TuneResult, TuningData]:
+    train, test = report_data
     dcfp = paper_dcfp("C")
     settings = DESettings(seed=4, popsize=2, maxiter=3, tol=0.0)
     result = tune(train, dcfp, settings, InProcessBackend(train, dcfp))
@@ -38,15 +48,15 @@ def tuned(small_data: tuple) -> tuple[TuneResult, TuningData]:
 
 
 def test_the_params_file_loads_as_the_planners_parameters(
-    tmp_path: Path, small_data: tuple
+    tmp_path: Path, report_data: tuple
 ) -> None:
     cfp = CostFunctionParameters(2.0, 3e4, 5e5, 7e4, 9e3, 0.93)
     path = tmp_path / "tuned.yaml"
-    write_params_file(path, cfp, small_data[0])
+    write_params_file(path, cfp, report_data[0])
     loaded = yaml.safe_load(path.read_text())[PLANNER_NODE]["ros__parameters"]
     parameters = PlannerParameters(**loaded)  # validates every range
     assert parameters.cost_function_parameters() == cfp
-    first = small_data[0][0]
+    first = report_data[0][0]
     assert (parameters.horizon_steps, parameters.sample_time) == (first.horizon_steps, first.ts)
 
 
@@ -85,14 +95,22 @@ def test_the_summary_holds_the_costs_of_both_planners(tuned: tuple) -> None:
     json.dumps(report)  # all of it is JSON
 
 
-def test_the_outputs_are_written_and_the_markdown_tells_the_run(
-    tmp_path: Path, tuned: tuple
-) -> None:
+@pytest.fixture(scope="module")
+def written_without_plots(
+    tmp_path_factory: pytest.TempPathFactory, tuned: tuple
+) -> tuple[Path, dict]:
     result, data = tuned
-    report = write_outputs(tmp_path, result, data, plots=False)
-    assert json.loads((tmp_path / "report.json").read_text()) == json.loads(json.dumps(report))
+    out = tmp_path_factory.mktemp("report_without_plots")
+    return out, write_outputs(out, result, data, plots=False)
+
+
+def test_the_outputs_are_written_and_the_markdown_tells_the_run(
+    tmp_path: Path, written_without_plots: tuple
+) -> None:
+    out, report = written_without_plots
+    assert json.loads((out / "report.json").read_text()) == json.loads(json.dumps(report))
     assert set(report["deviations"]) == {"dcfp_planner", "tuned_planner"}
-    text = (tmp_path / "report.md").read_text()
+    text = (out / "report.md").read_text()
     assert text.startswith("# Tuning report")
     assert "## Closed-loop cost J" in text and "## Deviation from the desired states" in text
     assert "3 generations, 40 candidate evaluations" in text and "seed 4" in text
@@ -210,13 +228,13 @@ def test_a_ros_validation_keeps_the_driving_dynamics(tmp_path: Path, written: tu
 
 
 def test_the_report_names_the_optimizer_and_its_evaluations(
-    tmp_path: Path, tuned: tuple, small_data: tuple
+    tmp_path: Path, tuned: tuple, written_without_plots: tuple
 ) -> None:
-    result, data = tuned
-    de = write_outputs(tmp_path / "de", result, data, plots=False)
+    _, data = tuned
+    _, de = written_without_plots  # write_outputs of the DE tuning
     assert de["optimizer"]["name"] == "de" and de["optimizer"]["evaluations"] == 40
     assert de["optimizer"]["method"].startswith("differential evolution")
-    train = small_data[0]
+    train = data.train
     dcfp = paper_dcfp("C")
     settings = CMAESSettings(seed=4, popsize=1, maxiter=2, tol=0.0)
     cmaes = tune(train, dcfp, settings, InProcessBackend(train, dcfp))
