@@ -24,7 +24,7 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     folder = tmp_path_factory.mktemp("bags")
     paths = []
     for seed in range(4):
-        drive, _ = synthetic_drive(seed, SyntheticDriveOptions(duration_s=25.0 + 5 * seed))
+        drive, _ = synthetic_drive(seed, SyntheticDriveOptions(duration_s=14.0 + 3 * seed))
         paths.append(write_raw_bag(folder / f"drive{seed}", drive))
     return paths
 
