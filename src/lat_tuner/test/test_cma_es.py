@@ -97,34 +97,48 @@ def test_a_run_stopped_and_resumed_equals_the_uninterrupted_run_bit_for_bit(
         assert _without_time(resumed.history) == _without_time(expected.history)
 
 
-# A process that runs a CMA-ES search with a checkpoint and copies every
-# generation's checkpoint to gen_<k>.npz: argv out-folder.
-CHILD = """
-import shutil, sys, time
+# A process that imports the search once (most of a new interpreter's time) and then
+# forks one search per out-folder read from stdin, printing each child's pid; each
+# child runs a CMA-ES search with a checkpoint and copies every generation's
+# checkpoint to gen_<k>.npz. Once stdin ends it waits for its children and prints,
+# per child, "<pid> <exit code>" (negative: the signal that ended it).
+FORK_SERVER = """
+import os, shutil, sys, time
 from pathlib import Path
 import numpy as np
 from lat_tuner.search import CMAESSettings, run_cmaes
 from lat_tuner.search.problem import BOUNDS
-
-out = Path(sys.argv[1])
 
 def slow_rugged(population):
     time.sleep(0.02)  # time for the parent to kill between generations
     w, beta = population[:, :4], population[:, 4]
     return ((w - 1.3) ** 2).sum(axis=1) + 2 * np.sin(3 * w).sum(axis=1) + (beta - 0.7) ** 2
 
-def keep(record, best):
-    shutil.copy(out / "checkpoint.npz", out / f"gen_{record.generation:03d}.npz")
+def search(out):
+    def keep(record, best):
+        shutil.copy(out / "checkpoint.npz", out / f"gen_{record.generation:03d}.npz")
 
-settings = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)
-run_cmaes(slow_rugged, BOUNDS, np.array([0.0, 0.0, 0.0, 0.0, 1.0]), settings,
-          on_generation=keep, checkpoint=out / "checkpoint.npz")
+    settings = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)
+    run_cmaes(slow_rugged, BOUNDS, np.array([0.0, 0.0, 0.0, 0.0, 1.0]), settings,
+              on_generation=keep, checkpoint=out / "checkpoint.npz")
+
+children = []
+for line in sys.stdin:
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            search(Path(line.strip()))
+            code = 0
+        finally:
+            os._exit(code)
+    children.append(pid)
+    print(pid, flush=True)
+for pid in children:
+    _, status = os.waitpid(pid, 0)
+    print(pid, os.waitstatus_to_exitcode(status), flush=True)
 """
-CHILD_SETTINGS = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)  # the child's
-
-
-def _child(out: Path) -> list[str]:
-    return [sys.executable, "-c", CHILD, str(out)]
+CHILD_SETTINGS = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)  # the children's
 
 
 def _run_here(out: Path, resume: bool) -> None:
@@ -148,39 +162,50 @@ def _generations(out: Path) -> dict[int, dict[str, np.ndarray]]:
 
 
 def test_a_sigkilled_search_resumes_bit_for_bit_at_every_kill_point(tmp_path: Path) -> None:
-    """Three children, started together (an interpreter's start is most of a child's
-    time), each SIGKILLed once its checkpoint holds its generation; each resumes here."""
+    """Three searches in processes of their own (forked from one that imported the search
+    once), each SIGKILLed once its checkpoint holds its generation; each resumes here."""
     kill_points = (1, 5, 11)
     cuts = {kill_at: tmp_path / f"cut{kill_at}" for kill_at in kill_points}
-    processes = {}
-    for kill_at, cut in cuts.items():
+    server = subprocess.Popen(
+        [sys.executable, "-c", FORK_SERVER],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert server.stdin is not None and server.stdout is not None
+    for cut in cuts.values():
         cut.mkdir()
-        processes[kill_at] = subprocess.Popen(_child(cut), stderr=subprocess.PIPE)
-    full = tmp_path / "full"  # uninterrupted, meanwhile
+        server.stdin.write(f"{cut}\n")
+    server.stdin.flush()
+    full = tmp_path / "full"  # uninterrupted, meanwhile (while the server imports)
     full.mkdir()
     _run_here(full, resume=False)
     expected = _generations(full)
     assert sorted(expected) == list(range(1, 17))
     final = read_checkpoint(full / "checkpoint.npz")
+    pids = {}
+    for kill_at in kill_points:
+        line = server.stdout.readline()
+        assert line, f"the fork server ended: {server.communicate()[1]}"
+        pids[kill_at] = int(line)
     deadline = time.monotonic() + 60
-    running = dict(processes)
+    running = dict(pids)
     while running and time.monotonic() < deadline:
-        for kill_at, process in list(running.items()):
+        for kill_at, pid in list(running.items()):
             checkpoint = cuts[kill_at] / "checkpoint.npz"
-            if process.poll() is not None:
-                del running[kill_at]  # ended on its own: fails below
-                continue
             try:
                 if checkpoint.is_file() and read_checkpoint(checkpoint).generation >= kill_at:
-                    os.kill(process.pid, signal.SIGKILL)
+                    os.kill(pid, signal.SIGKILL)
                     del running[kill_at]
             except CheckpointError:  # pragma: no cover - never a partial file: replaced whole
                 raise
         time.sleep(0.002)
-    for process in processes.values():
-        returncode = process.wait(30)
-        stderr = process.stderr.read().decode() if process.stderr else ""
-        assert returncode == -signal.SIGKILL, f"the search ended before it was killed: {stderr}"
+    out, err = server.communicate(timeout=30)  # stdin ends: it reports how each ended
+    assert server.returncode == 0, err
+    ended = dict(line.split() for line in out.splitlines())
+    for kill_at, pid in pids.items():
+        assert ended[str(pid)] == str(-signal.SIGKILL), f"search {kill_at} ended unkilled: {err}"
     for kill_at, cut in cuts.items():
         checkpoint = cut / "checkpoint.npz"
         saved = read_checkpoint(checkpoint)  # the kill left a whole checkpoint
