@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from lat_sim.closed_loop.evaluators import evaluate_reference
+from lat_sim.data.synthetic import random_sections
 from lat_tuner.backends.base import InProcessBackend, ReferenceBackend
 from lat_tuner.errors import CheckpointError, TunerError
 from lat_tuner.paper_sets import paper_dcfp
@@ -140,12 +141,14 @@ def test_cmaes_tunes_through_the_callers_backend_a_population_at_once(small_data
     assert cost == pytest.approx(result.outcome.cost, rel=1e-6)
 
 
-def test_cmaes_evaluates_on_the_reference_backend_too(small_data: tuple) -> None:
-    train, _ = small_data
+def test_cmaes_evaluates_on_the_reference_backend_too() -> None:
+    # One short section with noisy lane estimates: the reference backend's closed
+    # loops (OSQP, one per candidate) are this test's time.
+    train = random_sections(11, 1, duration_s=(4.0, 4.0))
     dcfp = paper_dcfp("B")
     settings = CMAESSettings(seed=2, popsize=1, maxiter=1)
-    fast = tune(train[:1], dcfp, settings, InProcessBackend(train[:1], dcfp))
-    reference = tune(train[:1], dcfp, settings, ReferenceBackend(train[:1], dcfp))
+    fast = tune(train, dcfp, settings, InProcessBackend(train, dcfp))
+    reference = tune(train, dcfp, settings, ReferenceBackend(train, dcfp))
     np.testing.assert_array_equal(reference.outcome.variables, fast.outcome.variables)
     assert reference.outcome.cost == pytest.approx(fast.outcome.cost, rel=1e-6)
 
