@@ -30,6 +30,13 @@ import pytest
 # parallel runs never see each other.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
+# Set before numpy is imported (nothing before this file imports it): one BLAS thread.
+# The tests' matrices are small (QPs of at most a few hundred unknowns), where a second
+# OpenBLAS thread gains nothing, and on 2 cores with anything else running (a planner
+# node the ros tests started, numba's threads, another process) its handovers made
+# single solves 3-30 times slower (test_qp_solver: 1.4 s quiet, up to 9 s loaded).
+# Numerics do not depend on it (the checks hold to their tolerances either way).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # rclpy, its interface packages and every message package (``nav_msgs``, ...).
 ROS_MODULE = re.compile(r"(rclpy|rcl_interfaces|builtin_interfaces|rosidl_\w+|\w+_msgs)(\.|$)")
