@@ -11,6 +11,7 @@ Every other module is *core*: it must import with no ROS at all.
 from __future__ import annotations
 
 import ast
+import functools
 import pkgutil
 import re
 from pathlib import Path
@@ -72,9 +73,16 @@ def is_ros_facing(name: str, source: Path) -> bool:
     )
 
 
+@functools.cache
+def _ros_facing() -> dict[str, bool]:
+    """Module name -> whether it is ROS-facing; parsed once a session (the sources do not
+    change while the tests run)."""
+    return {name: is_ros_facing(name, path) for name, path in all_modules().items()}
+
+
 def core_modules() -> list[str]:
-    return sorted(n for n, path in all_modules().items() if not is_ros_facing(n, path))
+    return sorted(n for n, facing in _ros_facing().items() if not facing)
 
 
 def ros_facing_modules() -> list[str]:
-    return sorted(n for n, path in all_modules().items() if is_ros_facing(n, path))
+    return sorted(n for n, facing in _ros_facing().items() if facing)

@@ -63,9 +63,8 @@ def test_a_test_fraction_outside_0_1_is_refused(flat: Path, fraction: float) -> 
 def test_test_fraction_0_is_all_data_for_training(flat: Path) -> None:
     data = load_tuning_data([flat], test_fraction=0.0)
     assert data.test == [] and data.split == "none (no test set)"
-    assert len(data.train) == len(load_tuning_data([flat], test_fraction=0.5).train) + len(
-        load_tuning_data([flat], test_fraction=0.5).test
-    )
+    half = load_tuning_data([flat], test_fraction=0.5)
+    assert len(data.train) == len(half.train) + len(half.test)
 
 
 def test_a_test_fraction_for_a_given_split_is_refused(prepared: Path) -> None:
