@@ -143,6 +143,7 @@ def split_sections(
     rng = np.random.default_rng(seed)
     best_key: tuple[float, float] | None = None
     is_test = np.zeros(len(sections), dtype=bool)
+    tried: set[bytes] = set()
     for _ in range(trials):
         order = rng.permutation(len(sections))
         # Fill the test set in random order up to about the target share.
@@ -154,6 +155,11 @@ def split_sections(
         excess = max(deviation - tolerance, 0.0)
         if best_key is not None and excess > best_key[0]:
             continue
+        # An assignment drawn again has the key it had, and best_key has only fallen since:
+        # it cannot win (few sections have few assignments: most trials repeat one).
+        if candidate.tobytes() in tried:
+            continue
+        tried.add(candidate.tobytes())
         train = np.vstack([x for x, t in zip(states, candidate, strict=True) if not t])
         test = np.vstack([x for x, t in zip(states, candidate, strict=True) if t])
         # The asymptotic p-value is enough to rank; only the statistic counts.
