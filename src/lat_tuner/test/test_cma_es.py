@@ -2,6 +2,7 @@
 
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -96,33 +97,60 @@ def test_a_run_stopped_and_resumed_equals_the_uninterrupted_run_bit_for_bit(
         assert _without_time(resumed.history) == _without_time(expected.history)
 
 
-# A process that runs a CMA-ES search with a checkpoint and copies every
-# generation's checkpoint to gen_<k>.npz: argv out-folder, "fresh" or "resume".
-CHILD = """
-import shutil, sys, time
+# A process that imports the search once (most of a new interpreter's time) and then
+# forks one search per out-folder read from stdin, printing each child's pid; each
+# child runs a CMA-ES search with a checkpoint and copies every generation's
+# checkpoint to gen_<k>.npz. Once stdin ends it waits for its children and prints,
+# per child, "<pid> <exit code>" (negative: the signal that ended it).
+FORK_SERVER = """
+import os, shutil, sys, time
 from pathlib import Path
 import numpy as np
 from lat_tuner.search import CMAESSettings, run_cmaes
 from lat_tuner.search.problem import BOUNDS
-
-out, mode = Path(sys.argv[1]), sys.argv[2]
 
 def slow_rugged(population):
     time.sleep(0.02)  # time for the parent to kill between generations
     w, beta = population[:, :4], population[:, 4]
     return ((w - 1.3) ** 2).sum(axis=1) + 2 * np.sin(3 * w).sum(axis=1) + (beta - 0.7) ** 2
 
-def keep(record, best):
-    shutil.copy(out / "checkpoint.npz", out / f"gen_{record.generation:03d}.npz")
+def search(out):
+    def keep(record, best):
+        shutil.copy(out / "checkpoint.npz", out / f"gen_{record.generation:03d}.npz")
 
-settings = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)
-run_cmaes(slow_rugged, BOUNDS, np.array([0.0, 0.0, 0.0, 0.0, 1.0]), settings,
-          on_generation=keep, checkpoint=out / "checkpoint.npz", resume=mode == "resume")
+    settings = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)
+    run_cmaes(slow_rugged, BOUNDS, np.array([0.0, 0.0, 0.0, 0.0, 1.0]), settings,
+              on_generation=keep, checkpoint=out / "checkpoint.npz")
+
+children = []
+for line in sys.stdin:
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            search(Path(line.strip()))
+            code = 0
+        finally:
+            os._exit(code)
+    children.append(pid)
+    print(pid, flush=True)
+for pid in children:
+    _, status = os.waitpid(pid, 0)
+    print(pid, os.waitstatus_to_exitcode(status), flush=True)
 """
+CHILD_SETTINGS = CMAESSettings(seed=11, popsize=2, maxiter=16, tol=0.0)  # the children's
 
 
-def _child(out: Path, mode: str) -> list[str]:
-    return [sys.executable, "-c", CHILD, str(out), mode]
+def _run_here(out: Path, resume: bool) -> None:
+    """The child's search (the same cost, without the sleep) in this process."""
+
+    def keep(record: Generation, best: np.ndarray) -> None:
+        shutil.copy(out / "checkpoint.npz", out / f"gen_{record.generation:03d}.npz")
+
+    checkpoint = out / "checkpoint.npz"
+    run_cmaes(
+        rugged, BOUNDS, X0, CHILD_SETTINGS, on_generation=keep, checkpoint=checkpoint, resume=resume
+    )
 
 
 def _generations(out: Path) -> dict[int, dict[str, np.ndarray]]:
@@ -134,32 +162,61 @@ def _generations(out: Path) -> dict[int, dict[str, np.ndarray]]:
 
 
 def test_a_sigkilled_search_resumes_bit_for_bit_at_every_kill_point(tmp_path: Path) -> None:
-    full = tmp_path / "full"
+    """Three searches in processes of their own (forked from one that imported the search
+    once), each SIGKILLed once its checkpoint holds its generation; each resumes here."""
+    kill_points = (1, 5, 11)
+    cuts = {kill_at: tmp_path / f"cut{kill_at}" for kill_at in kill_points}
+    server = subprocess.Popen(
+        [sys.executable, "-c", FORK_SERVER],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert server.stdin is not None and server.stdout is not None
+    for cut in cuts.values():
+        cut.mkdir()
+        server.stdin.write(f"{cut}\n")
+    server.stdin.flush()
+    full = tmp_path / "full"  # uninterrupted, meanwhile (while the server imports)
     full.mkdir()
-    subprocess.run(_child(full, "fresh"), check=True, capture_output=True)
+    _run_here(full, resume=False)
     expected = _generations(full)
     assert sorted(expected) == list(range(1, 17))
     final = read_checkpoint(full / "checkpoint.npz")
-    for kill_at in (1, 5, 11):
-        cut = tmp_path / f"cut{kill_at}"
-        cut.mkdir()
-        process = subprocess.Popen(_child(cut, "fresh"), stderr=subprocess.PIPE)
-        checkpoint, deadline = cut / "checkpoint.npz", time.monotonic() + 60
-        while process.poll() is None and time.monotonic() < deadline:
+    pids = {}
+    for kill_at in kill_points:
+        line = server.stdout.readline()
+        assert line, f"the fork server ended: {server.communicate()[1]}"
+        pids[kill_at] = int(line)
+    deadline = time.monotonic() + 60
+    running = dict(pids)
+    while running and time.monotonic() < deadline:
+        for kill_at, pid in list(running.items()):
+            checkpoint = cuts[kill_at] / "checkpoint.npz"
             try:
                 if checkpoint.is_file() and read_checkpoint(checkpoint).generation >= kill_at:
-                    os.kill(process.pid, signal.SIGKILL)
-                    break
+                    os.kill(pid, signal.SIGKILL)
+                    del running[kill_at]
             except CheckpointError:  # pragma: no cover - never a partial file: replaced whole
                 raise
-            time.sleep(0.002)
-        assert process.wait(30) == -signal.SIGKILL, "the search ended before it was killed"
+        time.sleep(0.002)
+    out, err = server.communicate(timeout=30)  # stdin ends: it reports how each ended
+    assert server.returncode == 0, err
+    ended = dict(line.split() for line in out.splitlines())
+    for kill_at, pid in pids.items():
+        assert ended[str(pid)] == str(-signal.SIGKILL), f"search {kill_at} ended unkilled: {err}"
+    for kill_at, cut in cuts.items():
+        checkpoint = cut / "checkpoint.npz"
         saved = read_checkpoint(checkpoint)  # the kill left a whole checkpoint
         assert kill_at <= saved.generation < 16
         # The killed generation's copy may not have been made: the checkpoint is it.
         (cut / f"gen_{saved.generation:03d}.npz").write_bytes(checkpoint.read_bytes())
-        resumed = subprocess.run(_child(cut, "resume"), capture_output=True, text=True)
-        assert resumed.returncode == 0, resumed.stderr
+        # The killed child's generations are the uninterrupted run's so far.
+        _assert_same_generations(
+            _generations(cut), {g: expected[g] for g in range(1, saved.generation + 1)}
+        )
+        _run_here(cut, resume=True)
         _assert_same_generations(_generations(cut), expected)
         back = read_checkpoint(checkpoint)
         assert _without_time(back.history) == _without_time(final.history)
