@@ -42,8 +42,8 @@ def test_an_existing_dataset_is_not_overwritten(
 
 
 def test_drives_mix_rural_roads_and_carry_the_calibrated_errors() -> None:
-    drives = make_dataset.dataset_drives(3, 600.0)
-    again = make_dataset.dataset_drives(3, 600.0)
+    drives = make_dataset.dataset_drives(3, 300.0)
+    again = make_dataset.dataset_drives(3, 300.0)
     assert len(drives) == len(again) >= 6
     for a, b in zip(drives, again, strict=True):
         np.testing.assert_array_equal(a.odometry.yaw_rate_radps, b.odometry.yaw_rate_radps)
@@ -51,7 +51,7 @@ def test_drives_mix_rural_roads_and_carry_the_calibrated_errors() -> None:
     rural = top_kmh <= make_dataset.RURAL_SPEED_KMH[1]
     assert rural.any() and not rural.all()
     assert np.all(top_kmh <= 100.0 + 1e-9)
-    exact = make_dataset.dataset_drives(3, 600.0, PerceptionErrorModel(), None)
+    exact = make_dataset.dataset_drives(3, 300.0, PerceptionErrorModel(), None)
     differences = [
         np.std(d.odometry.yaw_rate_radps - e.odometry.yaw_rate_radps)
         for d, e in zip(drives, exact, strict=True)
