@@ -4,6 +4,7 @@
 - ``settings``: the DE and CMA-ES settings, validated when made;
 - ``de``: DE stepped one generation at a time, checkpointed after each;
 - ``cma_es``: CMA-ES stepped one generation at a time, checkpointed after each;
+- ``generations``: the generation loop both share (record, checkpoint, callback, stop);
 - ``scipy_de_state``: the one module that touches scipy's private solver;
 - ``cmaes_state``: the one module that touches the state of ``cmaes.CMA``;
 - ``checkpoint``: ``checkpoint.npz``, written atomically, checked on reading.

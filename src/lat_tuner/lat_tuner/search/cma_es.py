@@ -14,7 +14,6 @@ generation, and the history's ``best_cost`` is that best so far.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -26,15 +25,20 @@ import lat_tuner.search.cmaes_state as cmaes_state
 from lat_tuner.errors import CheckpointError
 from lat_tuner.search.checkpoint import (
     CheckpointData,
-    Generation,
     check_identity,
     check_optimizer,
     read_checkpoint,
-    write_checkpoint,
 )
-from lat_tuner.search.de import Objective, OnGeneration, search_identity
+from lat_tuner.search.de import Objective, search_identity
+from lat_tuner.search.generations import (
+    GenerationSummary,
+    OnGeneration,
+    ResumePoint,
+    run_generations,
+)
 from lat_tuner.search.outcome import SearchOutcome
 from lat_tuner.search.settings import CMAESSettings, spread_converged
+from lat_tuner.search.state import SolverState
 
 _WORST = np.finfo(np.float64).max
 
@@ -113,56 +117,37 @@ def run_cmaes(
     if resume and checkpoint is None:
         raise CheckpointError("resuming needs a checkpoint file")
     identity = search_identity(bounds, x0, settings, identity)
-    run = cmaes_state.make_run(bounds, x0, settings)
-    history: list[Generation] = []
-    generation, evaluations, spent = 0, 0, 0.0
-    reason: str | None = None
+    search = _CMAESSearch(objective, cmaes_state.make_run(bounds, x0, settings), settings)
+    start = ResumePoint()
     if resume and checkpoint is not None:
-        data = _resumable(checkpoint, run, identity)
-        generation, evaluations, spent = data.generation, data.evaluations, data.elapsed_s
-        history = list(data.history)
-        reason = _stop_reason(run, settings)
-    start = time.perf_counter() - spent
-    while generation < settings.maxiter and reason is None:
-        _generation(run, objective)
-        generation += 1
-        evaluations += len(run.costs)
-        reason = _stop_reason(run, settings)
+        start = ResumePoint.of(_resumable(checkpoint, search.run, identity))
+        search.evaluations = start.evaluations
+    return run_generations(search, settings.maxiter, start, identity, checkpoint, on_generation)
+
+
+class _CMAESSearch:
+    """A ``cmaes.CMA`` run as a :class:`~lat_tuner.search.generations.GenerationSearch`."""
+
+    optimizer = "cmaes"
+
+    def __init__(
+        self, objective: Objective, run: cmaes_state.CMAESRun, settings: CMAESSettings
+    ) -> None:
+        self.objective, self.run, self.settings, self.evaluations = objective, run, settings, 0
+
+    def step(self) -> GenerationSummary:
+        _generation(self.run, self.objective)
+        self.evaluations += len(self.run.costs)
         with np.errstate(over="ignore", invalid="ignore"):
-            mean = float(np.mean(run.costs))
-        record = Generation(
-            generation,
-            run.best_cost,
-            mean,
-            evaluations,
-            spread_converged(run.costs, settings)[1],
-            time.perf_counter() - start,
-        )
-        history.append(record)
-        if checkpoint is not None:
-            write_checkpoint(
-                checkpoint,
-                CheckpointData(
-                    cmaes_state.capture(run),
-                    generation,
-                    evaluations,
-                    record.elapsed_s,
-                    history,
-                    identity,
-                    "cmaes",
-                ),
-            )
-        if on_generation is not None:
-            on_generation(record, run.best_variables.copy())
-    converged = reason is not None
-    message = reason or f"maximum number of generations ({settings.maxiter}) reached"
-    return SearchOutcome(
-        run.best_variables.copy(),
-        float(run.best_cost),
-        generation,
-        evaluations,
-        converged,
-        message,
-        history,
-        time.perf_counter() - start,
-    )
+            mean = float(np.mean(self.run.costs))
+        convergence = spread_converged(self.run.costs, self.settings)[1]
+        return GenerationSummary(self.run.best_cost, mean, self.evaluations, convergence)
+
+    def stop_reason(self) -> str | None:
+        return _stop_reason(self.run, self.settings)
+
+    def capture(self) -> SolverState:
+        return cmaes_state.capture(self.run)
+
+    def best(self) -> tuple[NDArray[np.float64], float]:
+        return self.run.best_variables.copy(), float(self.run.best_cost)

@@ -11,7 +11,6 @@ for bit those of the uninterrupted run (tested for every strategy).
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -24,17 +23,22 @@ import lat_tuner.search.scipy_de_state as scipy_de_state
 from lat_tuner.errors import CheckpointError
 from lat_tuner.search.checkpoint import (
     CheckpointData,
-    Generation,
     check_identity,
     check_optimizer,
     read_checkpoint,
-    write_checkpoint,
+)
+from lat_tuner.search.generations import (
+    GenerationSummary,
+    OnGeneration,
+    ResumePoint,
+    run_generations,
 )
 from lat_tuner.search.outcome import SearchOutcome
 from lat_tuner.search.settings import CMAESSettings, DESettings, spread_converged
+from lat_tuner.search.state import SolverState
 
 Objective = Callable[[NDArray[np.float64]], NDArray[np.float64]]
-OnGeneration = Callable[[Generation, NDArray[np.float64]], None]
+__all__ = ["DEOutcome", "Objective", "OnGeneration", "check_resume", "run_de", "search_identity"]
 
 
 DEOutcome = SearchOutcome  # its name before CMA-ES came beside DE
@@ -111,70 +115,56 @@ def run_de(
     if resume and checkpoint is None:
         raise CheckpointError("resuming needs a checkpoint file")
     identity = search_identity(bounds, x0, settings, identity)
-    evaluations = 0
+    search = _DESearch(objective, bounds, x0, settings)
+    start = ResumePoint()
+    if resume and checkpoint is not None:
+        start = ResumePoint.of(_resumable(checkpoint, search.solver, identity))
+        search.evaluations = start.evaluations
+    with search.solver:
+        return run_generations(search, settings.maxiter, start, identity, checkpoint, on_generation)
 
-    def vectorized(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        nonlocal evaluations
+
+class _DESearch:
+    """scipy's solver as a :class:`~lat_tuner.search.generations.GenerationSearch`."""
+
+    optimizer = "de"
+
+    def __init__(
+        self,
+        objective: Objective,
+        bounds: Sequence[tuple[float, float]],
+        x0: NDArray[np.float64],
+        settings: DESettings,
+    ) -> None:
+        self.objective, self.settings, self.evaluations = objective, settings, 0
+        rng = np.random.default_rng(settings.seed)
+        self.solver = scipy_de_state.make_solver(self._vectorized, bounds, x0, settings, rng)
+
+    def _vectorized(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         population = np.atleast_2d(x.T)
-        evaluations += population.shape[0]
-        costs = np.asarray(objective(population), dtype=np.float64)
+        self.evaluations += population.shape[0]
+        costs = np.asarray(self.objective(population), dtype=np.float64)
         # A diverged candidate is merely bad, not an error of the search.
         return np.where(np.isfinite(costs), costs, np.finfo(np.float64).max)
 
-    rng = np.random.default_rng(settings.seed)
-    solver = scipy_de_state.make_solver(vectorized, bounds, x0, settings, rng)
-    history: list[Generation] = []
-    generation, spent = 0, 0.0
-    if resume and checkpoint is not None:
-        data = _resumable(checkpoint, solver, identity)
-        generation, evaluations, spent = data.generation, data.evaluations, data.elapsed_s
-        history = list(data.history)
-    start = time.perf_counter() - spent
-    converged = bool(history) and spread_converged(solver.population_energies, settings)[0]
-    with solver:
-        while generation < settings.maxiter and not converged:
-            next(solver)
-            generation += 1
-            energies = solver.population_energies
-            # Diverged members cost the largest float: their mean and spread overflow to inf.
-            with np.errstate(over="ignore", invalid="ignore"):
-                mean = float(np.mean(energies))
-            converged, convergence = spread_converged(energies, settings)
-            record = Generation(
-                generation,
-                float(energies[0]),
-                mean,
-                evaluations,
-                convergence,
-                time.perf_counter() - start,
-            )
-            history.append(record)
-            if checkpoint is not None:
-                write_checkpoint(
-                    checkpoint,
-                    CheckpointData(
-                        scipy_de_state.capture(solver),
-                        generation,
-                        evaluations,
-                        record.elapsed_s,
-                        history,
-                        identity,
-                    ),
-                )
-            if on_generation is not None:
-                on_generation(record, np.asarray(solver.x))
-    message = (
-        "converged (population costs within tol)"
-        if converged
-        else f"maximum number of generations ({settings.maxiter}) reached"
-    )
-    return DEOutcome(
-        np.asarray(solver.x, dtype=np.float64),
-        float(solver.population_energies[0]),
-        generation,
-        evaluations,
-        converged,
-        message,
-        history,
-        time.perf_counter() - start,
-    )
+    def step(self) -> GenerationSummary:
+        next(self.solver)
+        energies = self.solver.population_energies
+        # Diverged members cost the largest float: their mean and spread overflow to inf.
+        with np.errstate(over="ignore", invalid="ignore"):
+            mean = float(np.mean(energies))
+        convergence = spread_converged(energies, self.settings)[1]
+        return GenerationSummary(float(energies[0]), mean, self.evaluations, convergence)
+
+    def stop_reason(self) -> str | None:
+        converged = spread_converged(self.solver.population_energies, self.settings)[0]
+        return "converged (population costs within tol)" if converged else None
+
+    def capture(self) -> SolverState:
+        return scipy_de_state.capture(self.solver)
+
+    def best(self) -> tuple[NDArray[np.float64], float]:
+        return (
+            np.asarray(self.solver.x, dtype=np.float64),
+            float(self.solver.population_energies[0]),
+        )
