@@ -180,52 +180,15 @@ def first_input_block(v_row, ref_row, ts, buf):  # type: ignore[no-untyped-def]
         r1 = ref_row[tau, 1]
         r2 = ref_row[tau, 2]
         for j in range(L):
-            beta = buf[BETA * L + j]
-            n00 = beta * buf[P00 * L + j]
-            n01 = beta * buf[P01 * L + j]
-            n02 = beta * buf[P02 * L + j]
-            n03 = beta * buf[P03 * L + j]
-            n11 = beta * buf[P11 * L + j]
-            n12 = beta * buf[P12 * L + j]
-            n13 = beta * buf[P13 * L + j]
-            n22 = beta * buf[P22 * L + j]
-            n23 = beta * buf[P23 * L + j]
-            n33 = beta * buf[P33 * L + j]
-            m0 = beta * buf[S0 * L + j]
-            m1 = beta * buf[S1 * L + j]
-            m2 = beta * buf[S2 * L + j]
-            m3 = beta * buf[S3 * L + j]
-            b0 = n00 * B0 + n01 * B1 + n02 * B2 + n03 * B3
-            b1 = n01 * B0 + n11 * B1 + n12 * B2 + n13 * B3
-            b2 = n02 * B0 + n12 * B1 + n22 * B2 + n23 * B3
-            b3 = n03 * B0 + n13 * B1 + n23 * B2 + n33 * B3
-            bs = B0 * m0 + B1 * m1 + B2 * m2 + B3 * m3
-            hi = 1.0 / (buf[R * L + j] + B0 * b0 + B1 * b1 + B2 * b2 + B3 * b3)
+            _, _, _, _, _, k0, k1, k2, k3, f = _lane_step(
+                buf, j, a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, dz, r0, r1, r2, False, 0.0
+            )
             # The gains of this tau (the last written are tau = 0's).
-            buf[FK0 * L + j] = b0 * hi
-            buf[FK1 * L + j] = (a01 * b0 + b1) * hi
-            buf[FK2 * L + j] = (a02 * b0 + a12 * b1 + b2) * hi
-            buf[FK3 * L + j] = (a03 * b0 + a13 * b1 + a23 * b2 + b3) * hi
-            buf[FF * L + j] = (bs - b0 * dz) * hi
-            t00 = n00 - b0 * b0 * hi
-            t01 = n01 - b0 * b1 * hi
-            t02 = n02 - b0 * b2 * hi
-            t03 = n03 - b0 * b3 * hi
-            t11 = n11 - b1 * b1 * hi
-            t12 = n12 - b1 * b2 * hi
-            t13 = n13 - b1 * b3 * hi
-            t22 = n22 - b2 * b2 * hi
-            t23 = n23 - b2 * b3 * hi
-            t33 = n33 - b3 * b3 * hi
-            bsh = bs * hi
-            e0 = m0 - b0 * bsh - t00 * dz
-            e1 = m1 - b1 * bsh - t01 * dz
-            e2 = m2 - b2 * bsh - t02 * dz
-            e3 = m3 - b3 * bsh - t03 * dz
-            _store_value(
-                buf, j, a01, a02, a03, a12, a13, a23, r0, r1, r2,
-                t00, t01, t02, t03, t11, t12, t13, t22, t23, t33, e0, e1, e2, e3,
-            )  # fmt: skip
+            buf[FK0 * L + j] = k0
+            buf[FK1 * L + j] = k1
+            buf[FK2 * L + j] = k2
+            buf[FK3 * L + j] = k3
+            buf[FF * L + j] = f
     for j in range(L):
         buf[U_FIRST * L + j] = buf[FF * L + j] - (
             buf[FK0 * L + j] * buf[X0 * L + j]
@@ -271,6 +234,66 @@ def _store_value(  # type: ignore[no-untyped-def]
     buf[S3 * L + j] = w3 * r2 + a03 * e0 + a13 * e1 + a23 * e2 + e3
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _lane_step(  # type: ignore[no-untyped-def]
+    buf, j, a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, dz, r0, r1, r2, bound, uf
+):  # fmt: skip
+    """One step tau of ``structured_qp.riccati_gains_from`` for lane j, operation for
+    operation: from the value P_{tau+1}, s_{tau+1} in the lane's P and S rows to
+    P_tau, s_tau there; returns ``b = beta P_{tau+1} B`` (4), ``beta B' s_{tau+1}``
+    and the gains ``K`` (4), ``f`` (u = f - K x). ``bound``: the input is fixed at
+    ``uf`` (the one formula for free and bound inputs, with selects, no branch, so
+    the lane loops that inline this vectorise)."""
+    L = BLOCK
+    beta = buf[BETA * L + j]
+    n00 = beta * buf[P00 * L + j]
+    n01 = beta * buf[P01 * L + j]
+    n02 = beta * buf[P02 * L + j]
+    n03 = beta * buf[P03 * L + j]
+    n11 = beta * buf[P11 * L + j]
+    n12 = beta * buf[P12 * L + j]
+    n13 = beta * buf[P13 * L + j]
+    n22 = beta * buf[P22 * L + j]
+    n23 = beta * buf[P23 * L + j]
+    n33 = beta * buf[P33 * L + j]
+    m0 = beta * buf[S0 * L + j]
+    m1 = beta * buf[S1 * L + j]
+    m2 = beta * buf[S2 * L + j]
+    m3 = beta * buf[S3 * L + j]
+    b0 = n00 * B0 + n01 * B1 + n02 * B2 + n03 * B3
+    b1 = n01 * B0 + n11 * B1 + n12 * B2 + n13 * B3
+    b2 = n02 * B0 + n12 * B1 + n22 * B2 + n23 * B3
+    b3 = n03 * B0 + n13 * B1 + n23 * B2 + n33 * B3
+    bs = B0 * m0 + B1 * m1 + B2 * m2 + B3 * m3
+    hi = 1.0 / (buf[R * L + j] + B0 * b0 + B1 * b1 + B2 * b2 + B3 * b3)
+    hk = 0.0 if bound else hi
+    mu = uf if bound else bs * hi
+    k0 = b0 * hk
+    k1 = (a01 * b0 + b1) * hk
+    k2 = (a02 * b0 + a12 * b1 + b2) * hk
+    k3 = (a03 * b0 + a13 * b1 + a23 * b2 + b3) * hk
+    f = uf if bound else (bs - b0 * dz) * hi
+    t00 = n00 - b0 * b0 * hk
+    t01 = n01 - b0 * b1 * hk
+    t02 = n02 - b0 * b2 * hk
+    t03 = n03 - b0 * b3 * hk
+    t11 = n11 - b1 * b1 * hk
+    t12 = n12 - b1 * b2 * hk
+    t13 = n13 - b1 * b3 * hk
+    t22 = n22 - b2 * b2 * hk
+    t23 = n23 - b2 * b3 * hk
+    t33 = n33 - b3 * b3 * hk
+    e0 = m0 - b0 * mu - t00 * dz
+    e1 = m1 - b1 * mu - t01 * dz
+    e2 = m2 - b2 * mu - t02 * dz
+    e3 = m3 - b3 * mu - t03 * dz
+    _store_value(
+        buf, j, a01, a02, a03, a12, a13, a23, r0, r1, r2,
+        t00, t01, t02, t03, t11, t12, t13, t22, t23, t33, e0, e1, e2, e3,
+    )  # fmt: skip
+    return b0, b1, b2, b3, bs, k0, k1, k2, k3, f
+
+
 @njit(**_KERNEL)
 def riccati_gains_block(v_row, ref_row, ts, buf, taus, rows):  # type: ignore[no-untyped-def]
     """``structured_qp.riccati_gains`` for every lane, with each lane's working set
@@ -286,61 +309,20 @@ def riccati_gains_block(v_row, ref_row, ts, buf, taus, rows):  # type: ignore[no
         r2 = ref_row[tau, 2]
         gt = taus[rows[tau]]
         for j in range(L):
-            beta = buf[BETA * L + j]
-            n00 = beta * buf[P00 * L + j]
-            n01 = beta * buf[P01 * L + j]
-            n02 = beta * buf[P02 * L + j]
-            n03 = beta * buf[P03 * L + j]
-            n11 = beta * buf[P11 * L + j]
-            n12 = beta * buf[P12 * L + j]
-            n13 = beta * buf[P13 * L + j]
-            n22 = beta * buf[P22 * L + j]
-            n23 = beta * buf[P23 * L + j]
-            n33 = beta * buf[P33 * L + j]
-            m0 = beta * buf[S0 * L + j]
-            m1 = beta * buf[S1 * L + j]
-            m2 = beta * buf[S2 * L + j]
-            m3 = beta * buf[S3 * L + j]
-            b0 = n00 * B0 + n01 * B1 + n02 * B2 + n03 * B3
-            b1 = n01 * B0 + n11 * B1 + n12 * B2 + n13 * B3
-            b2 = n02 * B0 + n12 * B1 + n22 * B2 + n23 * B3
-            b3 = n03 * B0 + n13 * B1 + n23 * B2 + n33 * B3
-            bs = B0 * m0 + B1 * m1 + B2 * m2 + B3 * m3
+            b0, b1, b2, b3, bs, k0, k1, k2, k3, f = _lane_step(
+                buf, j, a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, dz, r0, r1, r2,
+                gt[FIX * L + j] != 0.0, gt[UFIX * L + j],
+            )  # fmt: skip
             gt[PB0 * L + j] = b0
             gt[PB1 * L + j] = b1
             gt[PB2 * L + j] = b2
             gt[PB3 * L + j] = b3
             gt[BS * L + j] = bs
-            # riccati_gains' one formula for free and bound inputs (selects, no
-            # branch, so the loop vectorises), operation for operation.
-            bound = gt[FIX * L + j] != 0.0
-            uf = gt[UFIX * L + j]
-            hi = 1.0 / (buf[R * L + j] + B0 * b0 + B1 * b1 + B2 * b2 + B3 * b3)
-            hk = 0.0 if bound else hi
-            mu = uf if bound else bs * hi
-            gt[K0 * L + j] = b0 * hk
-            gt[K1 * L + j] = (a01 * b0 + b1) * hk
-            gt[K2 * L + j] = (a02 * b0 + a12 * b1 + b2) * hk
-            gt[K3 * L + j] = (a03 * b0 + a13 * b1 + a23 * b2 + b3) * hk
-            gt[F * L + j] = uf if bound else (bs - b0 * dz) * hi
-            t00 = n00 - b0 * b0 * hk
-            t01 = n01 - b0 * b1 * hk
-            t02 = n02 - b0 * b2 * hk
-            t03 = n03 - b0 * b3 * hk
-            t11 = n11 - b1 * b1 * hk
-            t12 = n12 - b1 * b2 * hk
-            t13 = n13 - b1 * b3 * hk
-            t22 = n22 - b2 * b2 * hk
-            t23 = n23 - b2 * b3 * hk
-            t33 = n33 - b3 * b3 * hk
-            e0 = m0 - b0 * mu - t00 * dz
-            e1 = m1 - b1 * mu - t01 * dz
-            e2 = m2 - b2 * mu - t02 * dz
-            e3 = m3 - b3 * mu - t03 * dz
-            _store_value(
-                buf, j, a01, a02, a03, a12, a13, a23, r0, r1, r2,
-                t00, t01, t02, t03, t11, t12, t13, t22, t23, t33, e0, e1, e2, e3,
-            )  # fmt: skip
+            gt[K0 * L + j] = k0
+            gt[K1 * L + j] = k1
+            gt[K2 * L + j] = k2
+            gt[K3 * L + j] = k3
+            gt[F * L + j] = f
 
 
 @njit(**_KERNEL)
