@@ -93,20 +93,27 @@ def bounds_of(fixed: np.ndarray, problem) -> np.ndarray:  # type: ignore[no-unty
     return np.where(fixed < 0, problem.u_min, problem.u_max).astype(np.float64)
 
 
-def test_a_partial_riccati_pass_equals_a_whole_one(rng: np.random.Generator) -> None:
+@pytest.mark.parametrize("scheduled", [False, True])
+def test_a_partial_riccati_pass_equals_a_whole_one(
+    rng: np.random.Generator, scheduled: bool
+) -> None:
     """riccati_gains_from(top) after a change of the working set at inputs <= top gives
-    the whole pass's gains and values bit for bit (the active-set methods rely on it)."""
+    the whole pass's gains and values bit for bit (the active-set methods rely on it),
+    with constant weights and with a weight per tau (a speed schedule)."""
     for _ in range(20):
         problem, cfp = random_problem(rng, bound=2e-3), random_cfp(rng)
         n = problem.horizon_steps
+        args = list(arguments(problem, cfp))
+        if scheduled:
+            args[-1] = np.asarray(cfp.as_tuple()[:4]) * rng.uniform(0.2, 5.0, (n + 1, 4))
         fixed = rng.integers(-1, 2, n).astype(np.int8)
         partial = np.empty((n, GAIN_COLUMNS))
-        riccati_gains(*arguments(problem, cfp), fixed, bounds_of(fixed, problem), partial)
+        riccati_gains(*args, fixed, bounds_of(fixed, problem), partial)
         top = int(rng.integers(0, n))
         fixed[: top + 1] = rng.integers(-1, 2, top + 1)
-        riccati_gains_from(top, *arguments(problem, cfp), fixed, bounds_of(fixed, problem), partial)
+        riccati_gains_from(top, *args, fixed, bounds_of(fixed, problem), partial)
         whole = np.empty((n, GAIN_COLUMNS))
-        riccati_gains(*arguments(problem, cfp), fixed, bounds_of(fixed, problem), whole)
+        riccati_gains(*args, fixed, bounds_of(fixed, problem), whole)
         assert np.array_equal(partial, whole)
 
 
