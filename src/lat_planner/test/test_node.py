@@ -329,9 +329,9 @@ def test_two_planners_in_two_namespaces_never_see_each_other(
     assert costs == [single, single]  # deterministic: identical, not merely close
 
 
-def test_a_dump_of_its_parameters_loads_back_with_rclpys_loader(
-    sim: object, tmp_path: Path
-) -> None:
+def _dump_and_load_back(sim: object, path: Path) -> tuple[dict, dict, dict]:
+    """What ``ros2 param dump`` then ``ros2 param load`` do, with rclpy's own loader:
+    the node's values, the file read back by rclpy, and the parameters the node refused."""
     import yaml
     from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
     from rclpy.parameter_client import AsyncParameterClient
@@ -345,18 +345,60 @@ def test_a_dump_of_its_parameters_loads_back_with_rclpys_loader(
     results = future.result().values
     values = {n: parameter_value_to_python(v) for n, v in zip(names, results, strict=True)}
     # What `ros2 param dump` writes: yaml.dump of the node's parameters.
-    dump = tmp_path / "dump.yaml"
-    dump.write_text(yaml.dump({"/lat_planner": {"ros__parameters": values}}))
-    loaded = parameter_dict_from_yaml_file(str(dump))
-    assert {n: parameter_value_to_python(loaded[n].value) for n in values} == values
-    future = client.load_parameter_file(str(dump))  # what `ros2 param load` does
+    path.write_text(yaml.dump({"/lat_planner": {"ros__parameters": values}}))
+    loaded = parameter_dict_from_yaml_file(str(path))
+    future = client.load_parameter_file(str(path))  # what `ros2 param load` does
     sim._spinner.spin_until_future_complete(future, timeout_sec=10.0)
     own = set(PlannerParameters().as_dict()) | {"qp_solver", "publish_path", "wait_for_accel"}
-    results = dict(zip(names, future.result().results, strict=True))
-    failed = {n: r.reason for n, r in results.items() if n in own and not r.successful}
+    answers = dict(zip(names, future.result().results, strict=True))
+    failed = {n: r.reason for n, r in answers.items() if n in own and not r.successful}
+    return values, loaded, failed
+
+
+def test_a_dump_of_its_parameters_loads_back_with_rclpys_loader(
+    sim: object, tmp_path: Path
+) -> None:
+    from rclpy.parameter import parameter_value_to_python
+
+    values, loaded, failed = _dump_and_load_back(sim, tmp_path / "dump.yaml")
+    assert {n: parameter_value_to_python(loaded[n].value) for n in values} == values
     assert not failed
     assert values["u_max"] >= 1e300  # no bound, as a double that survives the loader
     assert isinstance(loaded["u_max"].value.double_value, float)
+
+
+def test_a_dump_with_a_speed_schedule_loads_back_too(sim: object, tmp_path: Path) -> None:
+    """A node running a schedule dumps double arrays (breakpoints, one weight per
+    breakpoint); rclpy's loader reads them back as such and the node takes them."""
+    from rclpy.parameter import Parameter, parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(sim, "/lat_planner")
+    before = get_planner_parameters(sim)
+    schedule = {
+        "speed_breakpoints": [8.0, 14.0, 20.0],
+        "w_lateral_offset": [10.0, 15.0, 20.0],
+        "w_heading": [2e4, 3e4, 5e4],
+    }
+
+    def set_atomically(changes: dict[str, object]) -> None:
+        future = client.set_parameters_atomically(
+            [Parameter(n, value=v) for n, v in changes.items()]
+        )
+        sim._spinner.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.result().result.successful, future.result().result.reason
+
+    set_atomically(schedule)
+    try:
+        values, loaded, failed = _dump_and_load_back(sim, tmp_path / "dump.yaml")
+        for name, value in schedule.items():
+            assert values[name] == value
+            assert parameter_value_to_python(loaded[name].value) == value
+        assert not failed
+        assert get_planner_parameters(sim)["speed_breakpoints"] == schedule["speed_breakpoints"]
+    finally:
+        set_atomically({n: before[n] for n in schedule})
+    assert get_planner_parameters(sim)["speed_breakpoints"] == before["speed_breakpoints"]
 
 
 def test_start_up_settings_cannot_change_while_running(sim: object) -> None:
