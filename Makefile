@@ -10,7 +10,7 @@ export ROS_DOMAIN_ID ?= $(shell echo $$(( (RANDOM % 100) + 1 )))
 ACTIVATE := . $(VENV)/bin/activate && . install/setup.sh
 CACHE := .cache
 
-.PHONY: setup build tune test lint bench clean bags dataset
+.PHONY: setup build tune test lint bench clean bags dataset clean-numba
 
 setup: $(STAMP) build
 
@@ -54,5 +54,10 @@ dataset: setup
 	rm -rf $(CACHE)/dataset
 	$(ACTIVATE) && install/lat_sim/lib/lat_sim/make_dataset -o $(CACHE)/dataset --seed 2025
 
-clean:
+clean: clean-numba
 	rm -rf build install log $(CACHE)
+
+# numba keys each cached kernel on its own file only: a kernel that calls a
+# function of another file keeps the old callee after that file changes.
+clean-numba:
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

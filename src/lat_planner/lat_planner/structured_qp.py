@@ -347,6 +347,12 @@ def solve_box(  # type: ignore[no-untyped-def]
     return -1
 
 
+@njit(cache=True, inline="always")
+def dual_pass_limit(n: int) -> int:
+    """Passes the dual method may take before the primal method goes on: 4 N + 10."""
+    return 4 * n + 10
+
+
 @njit(cache=True)
 def solve_box_dual(  # type: ignore[no-untyped-def]
     v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work,
@@ -371,10 +377,13 @@ def solve_box_dual(  # type: ignore[no-untyped-def]
     only the bounds the plan needs: a third of the passes the primal method
     takes from the same set (it walks the overshooting free inputs onto the
     box one pass at a time and releases them one by one). Each full step
-    raises the dual objective, so the method terminates; with ``4 N + 10``
-    passes as a guard. Returns the number of passes, -1 if it did not finish
-    (``u`` then holds the plan of ``fixed`` for the primal method to go on from);
-    on success ``u`` is the solution.
+    raises the dual objective, so the method terminates; with
+    :func:`dual_pass_limit` passes as a guard (bang-bang plans whose switch point
+    moves one input per two passes can need about N^2; 4 N + 10 is the best of
+    the limits tried on the tuner's box, the primal method finishing the rest).
+    Returns the number of passes, -1 if it did not finish (``u`` then holds
+    the plan of ``fixed`` for the primal method to go on from); on success
+    ``u`` is the solution.
     """
     n = v_row.shape[0]
     grad = work[1]
@@ -385,7 +394,7 @@ def solve_box_dual(  # type: ignore[no-untyped-def]
     span = hi - lo if math.isfinite(hi - lo) else 1.0
     tol = _BOX_TOL * span
     passes = 0
-    limit = 4 * n + 10
+    limit = dual_pass_limit(n)
     # The last input changed since ``gains`` was computed (n - 1: all of it again).
     top = -1 if stored else n - 1
     # A dual-feasible start: release every wrong-signed bound, until none is left.
@@ -552,8 +561,9 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
             v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed,
             gains, work,
         )  # fmt: skip
-        return -1 if primal < 0 else _PDAS_ITERATIONS + 4 * n + 10 + primal
-    return -1 if its < 0 else _PDAS_ITERATIONS + its
+        # The dual method's passes (its guard), the pass that restored the plan, the primal's.
+        return -1 if primal < 0 else _PDAS_ITERATIONS + dual_pass_limit(n) + 1 + primal
+    return _PDAS_ITERATIONS + its
 
 
 def solve_plan(
