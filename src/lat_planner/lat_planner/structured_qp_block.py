@@ -40,6 +40,9 @@ go on alone in :func:`lat_planner.structured_qp.plan_bounded_from` (the same
 rounds, then the dual method), exactly as the scalar kernel.
 """
 
+# What this file compiles in from other files (test/test_numba_cache_keys.py):
+# numba cache key: 442924b1fa7fbc50
+
 from __future__ import annotations
 
 import math

@@ -20,6 +20,9 @@ reported; the block stops when no lane is left. Each work item writes only its
 own cells, so the result does not depend on the threads' schedule.
 """
 
+# What this file compiles in from other files (test/test_numba_cache_keys.py):
+# numba cache key: 5551f6d51945393c
+
 from __future__ import annotations
 
 import math

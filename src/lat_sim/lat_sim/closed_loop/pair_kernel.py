@@ -11,6 +11,9 @@ compare the two, and ``FastEvaluator.evaluate_population(..., kernel="pair")``
 runs this one.
 """
 
+# What this file compiles in from other files (test/test_numba_cache_keys.py):
+# numba cache key: 442924b1fa7fbc50
+
 from __future__ import annotations
 
 import math
