@@ -35,12 +35,11 @@ from lat_tuner.search.generations import (
     OnGeneration,
     ResumePoint,
     run_generations,
+    with_diverged_as_worst,
 )
 from lat_tuner.search.outcome import SearchOutcome
 from lat_tuner.search.settings import CMAESSettings, spread_converged
 from lat_tuner.search.state import SolverState
-
-_WORST = np.finfo(np.float64).max
 
 
 def _resumable(
@@ -88,8 +87,7 @@ def _generation(run: cmaes_state.CMAESRun, objective: Objective) -> None:
     costs = np.asarray(objective(population.copy()), dtype=np.float64)
     if costs.shape != (len(asked),):
         raise ValueError(f"the objective returned {costs.shape} costs for {len(asked)} candidates")
-    # A diverged candidate is merely bad, not an error of the search.
-    costs = np.where(np.isfinite(costs), costs, _WORST)
+    costs = with_diverged_as_worst(costs)
     optimizer.tell([(x, float(c)) for x, c in zip(asked, costs, strict=True)])
     run.population, run.costs = population, costs
     best = int(np.argmin(costs))
@@ -138,10 +136,9 @@ class _CMAESSearch:
     def step(self) -> GenerationSummary:
         _generation(self.run, self.objective)
         self.evaluations += len(self.run.costs)
-        with np.errstate(over="ignore", invalid="ignore"):
-            mean = float(np.mean(self.run.costs))
-        convergence = spread_converged(self.run.costs, self.settings)[1]
-        return GenerationSummary(self.run.best_cost, mean, self.evaluations, convergence)
+        return GenerationSummary.of(
+            self.run.best_cost, self.run.costs, self.evaluations, self.settings
+        )
 
     def stop_reason(self) -> str | None:
         return _stop_reason(self.run, self.settings)

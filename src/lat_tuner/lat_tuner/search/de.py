@@ -32,6 +32,7 @@ from lat_tuner.search.generations import (
     OnGeneration,
     ResumePoint,
     run_generations,
+    with_diverged_as_worst,
 )
 from lat_tuner.search.outcome import SearchOutcome
 from lat_tuner.search.settings import CMAESSettings, DESettings, spread_converged
@@ -143,18 +144,12 @@ class _DESearch:
     def _vectorized(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         population = np.atleast_2d(x.T)
         self.evaluations += population.shape[0]
-        costs = np.asarray(self.objective(population), dtype=np.float64)
-        # A diverged candidate is merely bad, not an error of the search.
-        return np.where(np.isfinite(costs), costs, np.finfo(np.float64).max)
+        return with_diverged_as_worst(np.asarray(self.objective(population), dtype=np.float64))
 
     def step(self) -> GenerationSummary:
         next(self.solver)
         energies = self.solver.population_energies
-        # Diverged members cost the largest float: their mean and spread overflow to inf.
-        with np.errstate(over="ignore", invalid="ignore"):
-            mean = float(np.mean(energies))
-        convergence = spread_converged(energies, self.settings)[1]
-        return GenerationSummary(float(energies[0]), mean, self.evaluations, convergence)
+        return GenerationSummary.of(float(energies[0]), energies, self.evaluations, self.settings)
 
     def stop_reason(self) -> str | None:
         converged = spread_converged(self.solver.population_energies, self.settings)[0]

@@ -21,9 +21,19 @@ from numpy.typing import NDArray
 
 from lat_tuner.search.checkpoint import CheckpointData, Generation, write_checkpoint
 from lat_tuner.search.outcome import SearchOutcome
+from lat_tuner.search.settings import CMAESSettings, DESettings, spread_converged
 from lat_tuner.search.state import SolverState
 
 OnGeneration = Callable[[Generation, NDArray[np.float64]], None]
+
+
+# What a diverged candidate costs the search: merely bad, not an error of the search.
+DIVERGED_COST = float(np.finfo(np.float64).max)
+
+
+def with_diverged_as_worst(costs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The costs with every non-finite one (a diverged closed loop) as DIVERGED_COST."""
+    return np.where(np.isfinite(costs), costs, DIVERGED_COST)
 
 
 class GenerationSummary(NamedTuple):
@@ -33,6 +43,20 @@ class GenerationSummary(NamedTuple):
     mean_cost: float  # of the generation's population (inf with a diverged member)
     evaluations: int  # candidate evaluations so far, all generations
     convergence: float  # tol / (std / |mean|) of the generation's costs
+
+    @classmethod
+    def of(
+        cls,
+        best_cost: float,
+        costs: NDArray[np.float64],
+        evaluations: int,
+        settings: DESettings | CMAESSettings,
+    ) -> GenerationSummary:
+        """The summary of a generation whose population costs ``costs``."""
+        # Diverged members cost the largest float: their mean overflows to inf.
+        with np.errstate(over="ignore", invalid="ignore"):
+            mean = float(np.mean(costs))
+        return cls(best_cost, mean, evaluations, spread_converged(costs, settings)[1])
 
 
 class GenerationSearch(Protocol):
@@ -45,7 +69,9 @@ class GenerationSearch(Protocol):
         ...
 
     def stop_reason(self) -> str | None:
-        """Why the search has ended (converged), None while it goes on."""
+        """Why the search has ended (converged), None while it goes on; called once
+        after each generation (and once on resuming), as it may update state
+        (cmaes's ``should_stop`` caches its eigendecomposition)."""
         ...
 
     def capture(self) -> SolverState:
