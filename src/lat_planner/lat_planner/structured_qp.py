@@ -50,6 +50,14 @@ NO_SCHEDULE = np.empty((0, 4))
 
 
 @njit(cache=True, inline="always")
+def box_tolerance(lo: float, hi: float) -> float:
+    """How far a free input may lie outside [lo, hi] and still count as inside:
+    _BOX_TOL of the box width (of 1 where a bound is infinite)."""
+    span = hi - lo if math.isfinite(hi - lo) else 1.0
+    return _BOX_TOL * span
+
+
+@njit(cache=True, inline="always")
 def step_model(v: float, ts: float):  # type: ignore[no-untyped-def]
     """Non-trivial entries of A_k, B_k, D_k of paper eq. 1 for speed v."""
     vt = v * ts
@@ -284,8 +292,7 @@ def solve_box(  # type: ignore[no-untyped-def]
     ueq = work[0]
     grad = work[1]
     scale = work[2]
-    span = hi - lo if math.isfinite(hi - lo) else 1.0
-    tol = _BOX_TOL * span
+    tol = box_tolerance(lo, hi)
     # Start: the given plan clipped, its clipped inputs added to the working set.
     for tau in range(n):
         if fixed[tau] != 0:
@@ -391,8 +398,7 @@ def solve_box_dual(  # type: ignore[no-untyped-def]
     u_to = work[3]
     grad_to = work[4]
     scale_to = work[0]
-    span = hi - lo if math.isfinite(hi - lo) else 1.0
-    tol = _BOX_TOL * span
+    tol = box_tolerance(lo, hi)
     passes = 0
     limit = dual_pass_limit(n)
     # The last input changed since ``gains`` was computed (n - 1: all of it again).
@@ -511,8 +517,7 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
     n = v_row.shape[0]
     grad = work[1]
     scale = work[2]
-    span = hi - lo if math.isfinite(hi - lo) else 1.0
-    tol = _BOX_TOL * span
+    tol = box_tolerance(lo, hi)
     # The first pass here is whole (``gains`` holds nothing of this problem yet);
     # later ones recompute the recursion only from the last input the round changed.
     top = n - 1

@@ -41,22 +41,20 @@ rounds, then the dual method), exactly as the scalar kernel.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 442924b1fa7fbc50
+# numba cache key: 52a06a0a5260313e
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
 from lat_planner.structured_qp import (
-    _BOX_TOL,
     _MULT_TOL,
     _PDAS_ITERATIONS,
     GAIN_COLUMNS,
     WORK_ROWS,
+    box_tolerance,
     plan_bounded_from,
     step_model,
 )
@@ -427,8 +425,7 @@ def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, pas
     """
     L = BLOCK
     n = v_row.shape[0]
-    span = hi - lo if math.isfinite(hi - lo) else 1.0
-    tol = _BOX_TOL * span
+    tol = box_tolerance(lo, hi)
     changed, u, fixed, u_fixed, gains, work, x, no_schedule = scratch
     left = 0
     for j in range(L):

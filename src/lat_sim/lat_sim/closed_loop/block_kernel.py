@@ -21,7 +21,7 @@ own cells, so the result does not depend on the threads' schedule.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 5551f6d51945393c
+# numba cache key: 4c50443981083d9d
 
 from __future__ import annotations
 

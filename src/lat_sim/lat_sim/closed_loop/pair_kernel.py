@@ -12,7 +12,7 @@ runs this one.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 442924b1fa7fbc50
+# numba cache key: 52a06a0a5260313e
 
 from __future__ import annotations
 
