@@ -490,15 +490,27 @@ def add_ros_validation(out: Path, report: dict[str, object], validation: dict[st
     write_markdown(out / "report.md", report)
 
 
+def write_summary(
+    out: Path, result: TuneResult, data: TuningData
+) -> tuple[dict[str, object], CostFunctionParameters]:
+    """The part of :func:`write_outputs` without closed loops: tuned.yaml, and report.json
+    and report.md of the summary (costs, search, settings, data). Returns the report and
+    the tuned planner's parameters."""
+    out.mkdir(parents=True, exist_ok=True)
+    report = summarize(result, data)
+    tuned = scaled_like(result.tuned_cfp, result.dcfp)
+    write_params_file(out / "tuned.yaml", tuned, data.train)
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_markdown(out / "report.md", report)
+    return report, tuned
+
+
 def write_outputs(
     out: Path, result: TuneResult, data: TuningData, plots: bool = True
 ) -> dict[str, object]:
     """tuned.yaml, report.json, report.md and (optionally) the plots: the test section's
     states and the driving dynamics of the longest test section (train without a test set)."""
-    out.mkdir(parents=True, exist_ok=True)
-    report = summarize(result, data)
-    tuned = scaled_like(result.tuned_cfp, result.dcfp)
-    write_params_file(out / "tuned.yaml", tuned, data.train)
+    report, tuned = write_summary(out, result, data)
     cfps = {"dcfp_planner": result.dcfp.as_planner_parameters(decay=1.0), "tuned_planner": tuned}
     splits = {"train": data.train, "test": data.test}
     runs = {

@@ -15,10 +15,9 @@ from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.section import load_sections, save_section
 from lat_tuner.cli import tune as tune_cli
 from lat_tuner.paper_sets import paper_dcfp
-from lat_tuner.report import summarize, write_markdown, write_params_file
+from lat_tuner.report import write_summary
 from lat_tuner.search import CMAESSettings, DESettings
 from lat_tuner.search.checkpoint import read_checkpoint
-from lat_tuner.search.problem import scaled_like
 
 Calls = dict[str, list[dict[str, object]]]
 
@@ -36,19 +35,12 @@ class Spy:
 
 
 def summary_outputs(out: Path, result: object, data: object, plots: bool = True) -> dict:
-    """``write_outputs`` without its closed loops: tuned.yaml, and report.json and report.md
-    of the real summary (costs, optimizer, settings, seed, backend, data), but no driving
-    dynamics, deviations or plots. Those are a second of reference (OSQP) closed loops per
-    run and do not depend on any option but --no-plots; test_report.py tests them, and
-    ``real_run`` (below) and the --test-fraction 0 test run the CLI with the real
-    ``write_outputs``."""
-    out.mkdir(parents=True, exist_ok=True)
-    report = summarize(result, data)  # type: ignore[arg-type]
-    tuned = scaled_like(result.tuned_cfp, result.dcfp)  # type: ignore[attr-defined]
-    write_params_file(out / "tuned.yaml", tuned, data.train)  # type: ignore[attr-defined]
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    write_markdown(out / "report.md", report)
-    return report
+    """``write_outputs`` without its closed loops (``report.write_summary``): tuned.yaml,
+    and report.json and report.md of the real summary (costs, optimizer, settings, seed,
+    backend, data), but no driving dynamics, deviations or plots. Those depend on no
+    option but --no-plots; test_report.py tests them, and ``real_run`` (below) and the
+    --test-fraction 0 test run the CLI with the real ``write_outputs``."""
+    return write_summary(out, result, data)[0]  # type: ignore[arg-type]
 
 
 @pytest.fixture
