@@ -19,19 +19,45 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PLANNER = "src/lat_planner/lat_planner"
-CLOSED_LOOP = "src/lat_sim/lat_sim/closed_loop"
-# Kernel file -> the files whose jitted functions (and globals) it compiles in.
-CALLEES = {
-    f"{PLANNER}/structured_qp_block.py": [f"{PLANNER}/structured_qp.py"],
-    f"{CLOSED_LOOP}/pair_kernel.py": [f"{PLANNER}/structured_qp.py"],
-    f"{CLOSED_LOOP}/block_kernel.py": [
-        f"{PLANNER}/structured_qp.py",
-        f"{PLANNER}/structured_qp_block.py",
-        f"{CLOSED_LOOP}/pair_kernel.py",
-    ],
-}
 KEY = re.compile(r"^# numba cache key: ([0-9a-f]{16})$", re.M)
+
+
+def _jitted_sources() -> set[str]:
+    """Every source file (tests excluded) that defines a numba kernel."""
+    return {
+        str(p.relative_to(ROOT))
+        for p in (ROOT / "src").rglob("*.py")
+        if "/test/" not in str(p) and re.search(r"^@njit", p.read_text(), re.M)
+    }
+
+
+def _direct_jitted_imports(name: str, jitted: set[str]) -> set[str]:
+    """The jitted files that ``name`` imports from (``from lat_x.y import ...``)."""
+    text = (ROOT / name).read_text()
+    modules = set(re.findall(r"^from (lat_\w+(?:\.\w+)*) import", text, re.M))
+    sources = {f"src/{m.split('.')[0]}/{m.replace('.', '/')}.py" for m in modules}
+    return sources & jitted
+
+
+def callees_from_imports() -> dict[str, list[str]]:
+    """Kernel file -> the jitted files it compiles in, followed through their imports
+    (derived from the sources, so a new kernel or a new import is covered at once)."""
+    jitted = _jitted_sources()
+    callees: dict[str, list[str]] = {}
+    for name in sorted(jitted):
+        seen: set[str] = set()
+        todo = sorted(_direct_jitted_imports(name, jitted))
+        while todo:
+            callee = todo.pop()
+            if callee not in seen and callee != name:
+                seen.add(callee)
+                todo.extend(sorted(_direct_jitted_imports(callee, jitted)))
+        if seen:
+            callees[name] = sorted(seen)
+    return callees
+
+
+CALLEES = callees_from_imports()
 
 
 def cache_key(callees: list[str]) -> str:
@@ -52,17 +78,10 @@ def test_each_kernel_names_the_sources_it_compiles_in(kernel: str) -> None:
     )
 
 
-def test_every_file_that_compiles_in_another_ones_kernels_is_listed() -> None:
-    """A jitted module importing from another jitted module must be in CALLEES."""
-    jitted = {
-        str(p.relative_to(ROOT))
-        for p in (ROOT / "src").rglob("*.py")
-        if "/test/" not in str(p) and re.search(r"^@njit", p.read_text(), re.M)
-    }
-    for name in sorted(jitted):
-        text = (ROOT / name).read_text()
-        imports = set(re.findall(r"^from (lat_\w+(?:\.\w+)*) import", text, re.M))
-        sources = {f"src/{m.split('.')[0]}/{m.replace('.', '/')}.py" for m in imports}
-        jitted_imports = sorted(sources & jitted)
-        if jitted_imports:
-            assert set(jitted_imports) <= set(CALLEES.get(name, [])), (name, jitted_imports)
+def test_the_derived_callees_hold_the_known_kernels() -> None:
+    """The derivation finds the kernels we know of (so a broken regex cannot pass)."""
+    closed_loop = "src/lat_sim/lat_sim/closed_loop"
+    planner = "src/lat_planner/lat_planner"
+    assert f"{planner}/structured_qp.py" in CALLEES[f"{closed_loop}/block_kernel.py"]
+    assert f"{closed_loop}/pair_kernel.py" in CALLEES[f"{closed_loop}/block_kernel.py"]
+    assert CALLEES[f"{closed_loop}/pair_kernel.py"] == [f"{planner}/structured_qp.py"]

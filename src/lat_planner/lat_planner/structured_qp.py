@@ -508,7 +508,7 @@ def plan_bounded_from(  # type: ignore[no-untyped-def]
 ):  # fmt: skip
     """:func:`plan_bounded` from its round ``first_round`` on, for a caller that made
     the rounds before itself with the same arithmetic (the vectorised block kernel,
-    :mod:`lat_planner.structured_qp_block`): ``fixed``/``u_fixed`` hold the set the
+    :mod:`lat_sim.closed_loop.structured_qp_block`): ``fixed``/``u_fixed`` hold the set the
     next round starts from; with ``first_round = _PDAS_ITERATIONS``, ``u`` is the
     plan of that set, ``work[1]``/``work[2]`` its gradients, and the dual method
     starts at once. Returns what

@@ -6,11 +6,11 @@ populations that do not fill the last block, and lanes whose closed loop diverge
 import numba
 import numpy as np
 import pytest
-from lat_planner.structured_qp_block import BLOCK
 from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluators import evaluate_reference
 from lat_sim.closed_loop.fast_evaluator import FastEvaluator
 from lat_sim.closed_loop.section import PreparedSection
+from lat_sim.closed_loop.structured_qp_block import BLOCK
 from lat_sim.data.synthetic import random_sections
 
 SET_A = DesiredCostFunctionParameters(14.9, 3.38e4, 1.61e6, 2.34e5, 8.46e3)

@@ -1,7 +1,7 @@
 """The closed loop (paper eq. 10) and J (eq. 11) of a block of candidates on one section.
 
 The fast evaluator's kernel. A work item is one section and one block of
-``lat_planner.structured_qp_block.BLOCK`` candidates; the block advances
+``lat_sim.closed_loop.structured_qp_block.BLOCK`` candidates; the block advances
 through the section step by step, all lanes together, so the section's
 arrays (about 1 KB per step: planned speeds and estimated references) are
 read once per block instead of once per candidate. Per step: the stage cost
@@ -21,7 +21,7 @@ own cells, so the result does not depend on the threads' schedule.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 4c50443981083d9d
+# numba cache key: 253f3d3ebba71478
 
 from __future__ import annotations
 
@@ -29,7 +29,10 @@ import math
 
 import numpy as np
 from lat_planner.structured_qp import step_model
-from lat_planner.structured_qp_block import (
+from numba import njit, prange
+
+from lat_sim.closed_loop.pair_kernel import ACTIVE_SET_FAILED, NOT_FINITE, OK
+from lat_sim.closed_loop.structured_qp_block import (
     BLOCK,
     FIX,
     U_FIRST,
@@ -45,9 +48,6 @@ from lat_planner.structured_qp_block import (
     plan_bounded_block,
     set_weights,
 )
-from numba import njit, prange
-
-from lat_sim.closed_loop.pair_kernel import ACTIVE_SET_FAILED, NOT_FINITE, OK
 
 # Rows of the closed-loop lane array: simulated state, J so far, first input, flags.
 _XS0, _XS1, _XS2, _XS3, _COST, _U0, _ALIVE, _ACTIVE = 0, 1, 2, 3, 4, 5, 6, 7

@@ -13,7 +13,7 @@ the cost J of eq. 11), to rounding, but replaces OSQP by structure:
   sequential pass: ``x_{k+1} = A(v_sim[k]) x_k + B u*_k + D theta_true[k]``.
 
 Candidates are the inner, vectorised dimension (:mod:`lat_sim.closed_loop.
-block_kernel`, with :mod:`lat_planner.structured_qp_block`): the population is
+block_kernel`, with :mod:`lat_sim.closed_loop.structured_qp_block`): the population is
 cut into blocks of 16 (the last one padded), and each work item, one section
 and one block, advances all 16 lanes through the section together, so the
 section's data are read once per block and the Riccati recursion runs in
@@ -43,7 +43,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from lat_planner.structured_qp_block import BLOCK
 from lat_planner.weights import (
     CostFunctionParameters,
     DesiredCostFunctionParameters,
@@ -59,6 +58,7 @@ from lat_sim.closed_loop.pair_kernel import (
     population_kernel_pairs,
 )
 from lat_sim.closed_loop.section import PreparedSection
+from lat_sim.closed_loop.structured_qp_block import BLOCK
 from lat_sim.errors import EvaluationError
 
 _NO_BREAKPOINTS = np.empty(0)

@@ -12,7 +12,7 @@ runs this one.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 52a06a0a5260313e
+# numba cache key: b60c296ecb39eebe
 
 from __future__ import annotations
 

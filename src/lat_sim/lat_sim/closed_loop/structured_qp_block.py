@@ -41,14 +41,11 @@ rounds, then the dual method), exactly as the scalar kernel.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 52a06a0a5260313e
+# numba cache key: b60c296ecb39eebe
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-from numpy.typing import NDArray
-
 from lat_planner.structured_qp import (
     _MULT_TOL,
     _PDAS_ITERATIONS,
@@ -58,6 +55,8 @@ from lat_planner.structured_qp import (
     plan_bounded_from,
     step_model,
 )
+from numba import njit
+from numpy.typing import NDArray
 
 BLOCK = 16  # candidates per block (see above why not 8)
 # Unsettled lanes at most that finish their active-set rounds alone (scalar).

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 
-import lat_planner.structured_qp_block as sqb
+import lat_sim.closed_loop.structured_qp_block as sqb
 import numpy as np
 import pytest
 from lat_planner.structured_qp import (
@@ -23,7 +23,15 @@ from lat_planner.structured_qp import (
 )
 from numba import njit
 
-from .conftest import random_problem
+# The planner tests' QP problem generator (one definition, shared with them).
+from src.lat_planner.test.conftest import random_problem
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """The planner tests' seed (the file moved here beside the kernel it tests)."""
+    return np.random.default_rng(20250101)
+
 
 RTOL = 1e-12
 L = sqb.BLOCK
