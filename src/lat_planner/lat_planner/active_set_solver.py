@@ -22,6 +22,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lat_planner.qp import CondensedQP
 from lat_planner.qp_solver import SOLVED, OsqpSolver, QPSolution, polish_active_set
@@ -39,7 +40,7 @@ class ActiveSetSolver:
         if not (np.all(np.isfinite(qp.root)) and np.all(np.isfinite(qp.target))):
             return QPSolution(np.full(n, np.nan), "non-finite QP data", 0, 0.0, "not run")
         if np.any(np.isfinite(qp.lower)) or np.any(np.isfinite(qp.upper)):
-            guess = np.linalg.lstsq(qp.root, qp.target, rcond=None)[0]
+            guess: NDArray[np.float64] = np.linalg.lstsq(qp.root, qp.target, rcond=None)[0]
         else:
             guess = np.zeros(n)  # no bound can be active: the guess does not matter
         try:
@@ -50,11 +51,3 @@ class ActiveSetSolver:
             return self.fallback.solve(qp)
         return QPSolution(exact, SOLVED, 0, time.perf_counter() - start, "active set")
 
-
-def make_solver(name: str) -> ActiveSetSolver | OsqpSolver:
-    """The solver of the planner node's ``qp_solver`` parameter."""
-    if name == "active_set":
-        return ActiveSetSolver()
-    if name == "osqp":
-        return OsqpSolver()
-    raise ValueError(f"qp_solver must be 'active_set' or 'osqp', got {name!r}")

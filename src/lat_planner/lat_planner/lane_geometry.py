@@ -257,15 +257,17 @@ class LanePath:
         """Arc length of the fitted lane from x = a to x = b, elementwise (Gauss-Legendre)."""
         middle, half = (a + b) / 2, (b - a) / 2
         slope = self._curve(middle[..., None] + half[..., None] * _GAUSS_X, 1)
-        return half * np.sum(_GAUSS_W * np.sqrt(1.0 + slope**2), axis=-1)
+        arc: NDArray[np.float64] = half * np.sum(_GAUSS_W * np.sqrt(1.0 + slope**2), axis=-1)
+        return arc
 
     def _arc_at(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         j = np.clip(np.searchsorted(self._nodes, x, side="right") - 1, 0, self._nodes.size - 2)
-        return self._node_arcs[j] + self._arc(self._nodes[j], x)
+        arc: NDArray[np.float64] = self._node_arcs[j] + self._arc(self._nodes[j], x)
+        return arc
 
     def _x_at(self, arc: NDArray[np.float64]) -> NDArray[np.float64]:
         """x at arc lengths ``arc``: Newton's method on the arc from the chordal guess."""
-        x = np.interp(arc, self._node_arcs, self._nodes)
+        x: NDArray[np.float64] = np.interp(arc, self._node_arcs, self._nodes)
         for _ in range(_NEWTON_STEPS):
             x = x - (self._arc_at(x) - arc) / np.sqrt(1.0 + self._curve(x, 1) ** 2)
         return x
@@ -399,7 +401,8 @@ def _polyfit(x: NDArray[np.float64], y: NDArray[np.float64], degree: int) -> NDA
     scale = np.sqrt(np.square(van).sum(1))
     scale[scale == 0] = 1
     c = np.linalg.lstsq(van.T / scale, y, x.size * np.finfo(np.float64).eps)[0]
-    return c / scale
+    coefficients: NDArray[np.float64] = c / scale
+    return coefficients
 
 
 def _rotation(yaw_rad: float) -> NDArray[np.float64]:

@@ -28,7 +28,6 @@ from lat_planner.weights import (
     SpeedScheduledCFP,
 )
 
-SOLVERS = ("osqp", "riccati", "active_set")
 # "No bound" as a ROS parameter: |u| >= NO_BOUND. A parameter file may say .inf (rcl's
 # loader reads it), but `ros2 param load` reads files with rclpy's loader, which turns
 # .inf into the string "inf" and is refused for a double; so the node declares and
@@ -231,7 +230,7 @@ class PlannerParameters:
         at every breakpoint)."""
         if not self.scheduled:
             weights = (getattr(self, n) for n in WEIGHT_NAMES)
-            return CostFunctionParameters(*map(float, weights), decay=float(self.decay))
+            return CostFunctionParameters.from_weights(list(weights), decay=float(self.decay))
         k = len(self.speed_breakpoints)
         per_breakpoint = {
             n: v if isinstance(v := getattr(self, n), tuple) else (v,) * k
@@ -269,7 +268,8 @@ class PlannerParameters:
             weights["decay"] = cfp.decay
         else:
             weights = dict(zip((*WEIGHT_NAMES, "decay"), cfp.as_tuple(), strict=True))
-        return cls(**weights, **others)
+        arguments: dict[str, Any] = {**weights, **others}
+        return cls(**arguments)
 
 
 def yaml_value(value: float | int | Sequence[float]) -> str:
@@ -293,6 +293,7 @@ def parameters_yaml(
     """A ROS 2 parameter file (``--ros-args --params-file``) holding ``parameters`` and
     ``extra`` (e.g. ``qp_solver``) for ``node_name``. PyYAML writes floats with
     ``repr`` precision and infinities as ``.inf``, which ROS's loader reads back exactly."""
-    values: dict[str, str | bool | int | float] = dict(parameters.as_dict())
+    values: dict[str, object] = dict(parameters.as_dict())
     values.update(extra or {})
-    return yaml.safe_dump({node_name: {"ros__parameters": values}}, sort_keys=False)
+    text: str = yaml.safe_dump({node_name: {"ros__parameters": values}}, sort_keys=False)
+    return text

@@ -117,7 +117,8 @@ def osqp_algebra() -> str:
     ``algebra`` looks it up on every construction by importing the optional backends
     first (``osqp_cuda``, ``osqp_mkl``): where they are absent, two failed imports, each a
     search of ``sys.path``, per planning step (a fifth of a closed loop's time)."""
-    return osqp.default_algebra()
+    algebra: str = osqp.default_algebra()
+    return algebra
 
 
 @functools.cache
@@ -207,5 +208,5 @@ class DenseUnconstrainedSolver:
 
     def solve(self, qp: CondensedQP) -> QPSolution:
         start = time.perf_counter()
-        inputs = np.linalg.solve(qp.hessian, -qp.gradient)
+        inputs: NDArray[np.float64] = np.linalg.solve(qp.hessian, -qp.gradient)
         return QPSolution(inputs, SOLVED, 0, time.perf_counter() - start)

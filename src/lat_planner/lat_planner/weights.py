@@ -4,7 +4,7 @@ desired behaviour (DCFP, paper eq. 12-13)."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import astuple, dataclass, fields
 
 import numpy as np
@@ -39,6 +39,12 @@ class CostFunctionParameters:
 
     def __post_init__(self) -> None:
         self.validate()
+
+    @classmethod
+    def from_weights(cls, weights: Iterable[float], decay: float = 1.0) -> CostFunctionParameters:
+        """The CFP of five weights in :data:`WEIGHT_NAMES` order and a decay (eq. 5-6)."""
+        w_d, w_theta, w_kappa, w_kappa_dot, w_kappa_ddot = (float(w) for w in weights)
+        return cls(w_d, w_theta, w_kappa, w_kappa_dot, w_kappa_ddot, float(decay))
 
     def validate(self) -> None:
         """Raise :class:`ParameterError` naming the first invalid field."""
@@ -88,7 +94,7 @@ class CostFunctionParameters:
     def scaled(self, factor: float) -> CostFunctionParameters:
         """All five weights times ``factor`` (the argmin of eq. 3 does not change)."""
         w = np.array(self.as_tuple()[:5]) * factor
-        return CostFunctionParameters(*map(float, w), decay=self.decay)
+        return CostFunctionParameters.from_weights(w, decay=self.decay)
 
 
 STATE_WEIGHT_NAMES = WEIGHT_NAMES[:4]
@@ -204,7 +210,9 @@ class SpeedScheduledCFP:
     def at_speed(self, speed_mps: float) -> CostFunctionParameters:
         """The constant CFP of one speed."""
         w = self.state_weights_at(np.array([speed_mps]))[0]
-        return CostFunctionParameters(*map(float, w), self.w_curvature_accel, self.decay)
+        return CostFunctionParameters.from_weights(
+            [*w, self.w_curvature_accel], decay=self.decay
+        )
 
 
 PlannerWeights = CostFunctionParameters | SpeedScheduledCFP
@@ -249,4 +257,4 @@ class DesiredCostFunctionParameters:
 
     def as_planner_parameters(self, decay: float = 1.0) -> CostFunctionParameters:
         """The planner that uses the DCFP itself as its CFP (the untuned baseline)."""
-        return CostFunctionParameters(*self.as_tuple(), decay=decay)
+        return CostFunctionParameters.from_weights(self.as_tuple(), decay=decay)

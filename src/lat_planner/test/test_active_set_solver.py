@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lat_planner.active_set_solver import ActiveSetSolver, make_solver
+from lat_planner.active_set_solver import ActiveSetSolver
 from lat_planner.mpc import plan_step
 from lat_planner.qp import PlanningProblem
 from lat_planner.qp_solver import OsqpSolver
@@ -35,8 +35,3 @@ def test_bounded_plans_equal_osqp_to_1e_12(seed: int) -> None:
     p = problem(seed, 2e-3)
     fast, reference = plan_step(p, CFP, ActiveSetSolver()), plan_step(p, CFP, OsqpSolver())
     np.testing.assert_allclose(fast.inputs, reference.inputs, rtol=0, atol=1e-12 * 2e-3)
-
-
-def test_unknown_solver_name_is_rejected() -> None:
-    with pytest.raises(ValueError, match="qp_solver must be"):
-        make_solver("cvxpy")

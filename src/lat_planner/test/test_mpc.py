@@ -9,6 +9,7 @@ from lat_planner.errors import QPSolveError
 from lat_planner.mpc import plan_step
 from lat_planner.qp import PlanningProblem, planned_states
 from lat_planner.qp_solver import OsqpSolver, QPSolution
+from lat_planner.solvers import SOLVER_NAMES, make_step_planner
 from lat_planner.weights import CostFunctionParameters
 
 from .conftest import (
@@ -145,11 +146,12 @@ def test_a_speed_scheduled_plan_is_the_least_squares_plan_of_its_per_step_weight
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-6 * np.max(np.abs(want)))
 
 
-def test_every_solver_plans_a_schedule_as_osqp(rng: np.random.Generator) -> None:
-    """The node's three qp_solver choices: riccati (structured) and active_set too."""
-    from lat_planner.active_set_solver import make_solver
-    from lat_planner.mpc import plan_step_structured
+@pytest.mark.parametrize("name", SOLVER_NAMES)
+def test_every_solver_plans_a_schedule_as_osqp(rng: np.random.Generator, name: str) -> None:
+    """Every qp_solver of the registry plans a speed schedule as OSQP does (1e-9)."""
     from lat_planner.weights import SpeedScheduledCFP
+
+    planner = make_step_planner(name)
 
     for bound in (np.inf, 2e-3):
         for _ in range(5):
@@ -158,7 +160,5 @@ def test_every_solver_plans_a_schedule_as_osqp(rng: np.random.Generator) -> None
             cfp = SpeedScheduledCFP((12.0, 18.0, 24.0), *weights, SET_A[4], decay=0.9)
             want = plan_step(problem, cfp).inputs
             scale = 1e-9 * np.max(np.abs(want))
-            got = plan_step_structured(problem, cfp).inputs
-            np.testing.assert_allclose(got, want, rtol=0, atol=scale)
-            got = plan_step(problem, cfp, make_solver("active_set")).inputs
+            got = planner.plan(problem, cfp).inputs
             np.testing.assert_allclose(got, want, rtol=0, atol=scale)

@@ -6,7 +6,8 @@ name section, step and time, and the loop over a plan function."""
 import numpy as np
 import pytest
 from lat_planner.mpc import plan_step
-from lat_planner.qp_solver import QPSolution
+from lat_planner.qp_solver import OsqpSolver, QPSolution
+from lat_planner.solvers import make_step_planner
 from lat_planner.vehicle_model import discrete_model
 from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
 from lat_sim.bench.bench_data import evaluator_sections
@@ -259,13 +260,13 @@ def test_every_plan_is_kept_when_asked() -> None:
 
 @pytest.mark.parametrize("bound", [np.inf, 2e-3])
 def test_the_structured_closed_loop_equals_the_osqp_one(bound: float) -> None:
-    """simulate_section(..., structured=True) (what the report runs) plans as OSQP does:
+    """simulate_section(..., planner=riccati) (what the report runs) plans as OSQP does:
     states and inputs to 1e-9 of their scale (the node's plan contract), bounds active
     on part of the steps."""
     section = evaluator_sections(7, 1, u_bound=bound)[0]
     cfp = SET_A.as_planner_parameters()
     osqp = simulate_section(section, cfp)
-    structured = simulate_section(section, cfp, structured=True)
+    structured = simulate_section(section, cfp, planner=make_step_planner("riccati"))
     if np.isfinite(bound):
         assert np.mean(np.abs(osqp.inputs) >= bound * (1 - 1e-9)) > 0.05
     for got, expected in zip(structured[:2], osqp[:2], strict=True):
@@ -273,7 +274,12 @@ def test_the_structured_closed_loop_equals_the_osqp_one(bound: float) -> None:
         assert np.all(np.abs(got - expected) <= 1e-9 * scale)
 
 
-def test_a_structured_closed_loop_takes_no_qp_solver() -> None:
+def test_a_closed_loop_takes_a_step_planner_or_a_qp_solver() -> None:
     section = evaluator_sections(7, 1)[0]
-    with pytest.raises(ValueError, match="takes no QP solver"):
-        simulate_section(section, SET_A.as_planner_parameters(), object(), structured=True)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="not both"):
+        simulate_section(
+            section,
+            SET_A.as_planner_parameters(),
+            OsqpSolver(),
+            planner=make_step_planner("riccati"),
+        )

@@ -84,6 +84,6 @@ def paper_tuned_cfp(name: str) -> CostFunctionParameters:
     if key not in _TABLE_2:
         raise KeyError(f"unknown DCFP set {name!r}; the paper's sets are {', '.join(SET_NAMES)}")
     *weights, decay = _TABLE_2[key]
-    return CostFunctionParameters(
-        *(v * s for v, s in zip(weights, _SCALE, strict=True)), decay=decay
+    return CostFunctionParameters.from_weights(
+        [v * s for v, s in zip(weights, _SCALE, strict=True)], decay=decay
     )

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
+from lat_planner.solvers import make_step_planner
 from lat_planner.vehicle_model import STATE_NAMES
 from lat_planner.weights import CostFunctionParameters, SpeedScheduledCFP
 from lat_sim.closed_loop.driving_dynamics import (
@@ -149,7 +150,8 @@ def closed_loops(
     """The report's closed loops (trajectories, driving dynamics, plots), planned by the
     structured solver: OSQP's plans to 1e-9 (test_simulation), 40x faster, which was
     most of a paper-size ``tune`` command's time outside the search."""
-    return [simulate_section(s, cfp, structured=True) for s in sections]
+    riccati = make_step_planner("riccati")
+    return [simulate_section(s, cfp, planner=riccati) for s in sections]
 
 
 def section_drives(

@@ -57,7 +57,6 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
-from lat_planner.active_set_solver import make_solver
 from lat_planner.errors import ParameterError, PlannerError, QPSolveError
 from lat_planner.frenet_state import (
     Acceleration,
@@ -66,10 +65,9 @@ from lat_planner.frenet_state import (
     planning_problem,
     vehicle_on_lane,
 )
-from lat_planner.mpc import Plan, plan_step, plan_step_structured
+from lat_planner.mpc import Plan
 from lat_planner.planner_parameters import (
     PARAMETER_SPECS,
-    SOLVERS,
     PlannerParameters,
     ros_bound_value,
 )
@@ -85,6 +83,7 @@ from lat_planner.ros.topics import (
     planned_path_geometry,
     stamp_to_ns,
 )
+from lat_planner.solvers import DEFAULT_SOLVER, SOLVER_NAMES, SOLVERS, make_step_planner
 from lat_planner.stamps_and_frames import NS_PER_S, stamp_text
 from lat_planner.weights import STATE_WEIGHT_NAMES, PlannerWeights
 
@@ -188,14 +187,11 @@ class PlannerNode(Node):
             self.declare_parameter(f.name, defaults[f.name], _descriptor(f.name))
         self.declare_parameter(
             "qp_solver",
-            "osqp",
+            DEFAULT_SOLVER,
             ParameterDescriptor(
-                description="QP solver: osqp (OSQP + exact active-set step, the paper's solver "
-                "and the offline reference evaluator's; default), riccati (Riccati recursion "
-                "with an exact active set, lat_planner.structured_qp, the fast evaluator's) or "
-                "active_set (exact active-set step from the clipped unconstrained plan); the "
-                "same plans to 1e-9",
-                additional_constraints=f"one of {', '.join(SOLVERS)}",
+                description="QP solver (the same plans to 1e-9): "
+                + "; ".join(f"{e.name}: {e.description}" for e in SOLVERS.values()),
+                additional_constraints=f"one of {', '.join(SOLVER_NAMES)}",
             ),
         )
         self.declare_parameter(
@@ -230,12 +226,7 @@ class PlannerNode(Node):
             parameters.cost_function_parameters(),
         )
         solver_name = str(self.get_parameter("qp_solver").value)
-        if solver_name not in SOLVERS:
-            raise ParameterError(
-                f"qp_solver must be one of {', '.join(SOLVERS)}, got {solver_name!r}"
-            )
-        self._structured = solver_name == "riccati"
-        self._solver = None if self._structured else make_solver(solver_name)
+        self._planner = make_step_planner(solver_name)  # ParameterError naming the choices
         self._publish_path = bool(self.get_parameter("publish_path").value)
         self._wait_for_accel = bool(self.get_parameter("wait_for_accel").value)
         self._max_lane_age_ns = round(float(self.get_parameter("max_lane_age").value) * NS_PER_S)
@@ -484,9 +475,7 @@ class PlannerNode(Node):
         )
 
     def _solve(self, problem: Any, cfp: PlannerWeights) -> Plan:
-        if self._structured:
-            return plan_step_structured(problem, cfp)
-        return plan_step(problem, cfp, self._solver)
+        return self._planner.plan(problem, cfp)
 
     # -- diagnostics -------------------------------------------------------------
 

@@ -39,7 +39,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from lat_planner.planner_parameters import SOLVERS, PlannerParameters, parameters_yaml
+from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
+from lat_planner.solvers import DEFAULT_SOLVER, SOLVER_NAMES
 
 from lat_sim.bench.evaluators import SET_A, cpu_model
 from lat_sim.data.inputs import load_drive_sections
@@ -602,7 +603,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m lat_sim.bench.ros_replay", description=__doc__.split("\n\n")[0]
     )
     parser.add_argument("--bag", type=Path, default=DEFAULT_BAG)
-    parser.add_argument("--qp-solver", choices=SOLVERS, default="osqp")
+    parser.add_argument("--qp-solver", choices=SOLVER_NAMES, default=DEFAULT_SOLVER)
     parser.add_argument(
         "--no-path", action="store_true", help="planner does not publish ~/path (publish_path)"
     )

@@ -14,9 +14,10 @@ from typing import NamedTuple
 
 import numpy as np
 from lat_planner.errors import QPSolveError
-from lat_planner.mpc import Plan, plan_step, plan_step_structured
+from lat_planner.mpc import Plan
 from lat_planner.qp import PlanningProblem
 from lat_planner.qp_solver import QPSolver
+from lat_planner.solvers import CondensedQPPlanner, StepPlanner, make_step_planner
 from lat_planner.vehicle_model import discrete_model
 from lat_planner.weights import PlannerWeights
 from numpy.typing import NDArray
@@ -83,25 +84,23 @@ def simulate_section(
     cfp: PlannerWeights,
     solver: QPSolver | None = None,
     plans: list[Plan] | None = None,
-    structured: bool = False,
+    planner: StepPlanner | None = None,
 ) -> ClosedLoopResult:
     """The reference closed loop: the planner core (eq. 3, OSQP by default) at every step
     from :func:`planning_problem`; every plan is appended to ``plans`` if given.
 
-    ``structured``: plan with :func:`lat_planner.mpc.plan_step_structured` (the Riccati
-    recursion with an exact active set, the planner node's ``qp_solver: riccati``)
-    instead of a QP solver: the same plans to 1e-9, tens of times faster."""
-    if structured and solver is not None:
-        raise ValueError("a structured closed loop takes no QP solver")
+    ``planner``: a step planner of the solver registry (:mod:`lat_planner.solvers`, e.g.
+    ``make_step_planner("riccati")``, the same plans to 1e-9, tens of times faster)
+    instead of the condensed QP with ``solver``; give one or the other."""
+    if planner is not None and solver is not None:
+        raise ValueError("a closed loop takes a step planner or a QP solver, not both")
+    if planner is None:
+        planner = CondensedQPPlanner(solver) if solver is not None else make_step_planner("osqp")
 
     def first_input(k: int, state: NDArray[np.float64]) -> float:
         try:
             problem = planning_problem(section, k, state)
-            plan = (
-                plan_step_structured(problem, cfp, step=k)
-                if structured
-                else plan_step(problem, cfp, solver, step=k)
-            )
+            plan = planner.plan(problem, cfp, step=k)
         except QPSolveError as err:
             raise EvaluationError(
                 f"section {section.name!r}, step {k} (t={section.t[k]:.3f} s): {err}"
