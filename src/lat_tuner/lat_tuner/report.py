@@ -33,8 +33,8 @@ from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
 
 from lat_tuner.data import TuningData, fingerprint
+from lat_tuner.search.optimizers import optimizer_of
 from lat_tuner.search.problem import scaled_like
-from lat_tuner.search.settings import METHODS
 from lat_tuner.tune import TuneResult
 
 PLANNER_NODE = "/**/lat_planner"  # any namespace: also the tuner's worker pairs
@@ -116,7 +116,7 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
         "costs": costs,
         "optimizer": {
             "name": result.settings.optimizer,
-            "method": METHODS[result.settings.optimizer],
+            "method": optimizer_of(result.settings).settings_type.method,
             "settings": asdict(result.settings),
             "generations": outcome.generations,
             "evaluations": outcome.evaluations,

@@ -3,8 +3,8 @@
 ``tune(train, dcfp, settings, backend)`` searches (log10 w_d, log10 w_theta,
 log10 w_kappa, log10 w_kappa_dot, beta) with w_kappa_ddot = 1, started at the
 DCFP (:mod:`lat_tuner.search.problem`), by differential evolution or CMA-ES
-(:mod:`lat_tuner.search`: the type of ``settings`` chooses). The caller builds the backend
-(:func:`lat_tuner.backends.base.make_backend`) and closes it.
+(:mod:`lat_tuner.search.optimizers`: the type of ``settings`` chooses). The caller
+builds the backend (:func:`lat_tuner.backends.base.make_backend`) and closes it.
 """
 
 from __future__ import annotations
@@ -21,17 +21,9 @@ from lat_sim.closed_loop.section import PreparedSection
 from lat_tuner.backends.base import Backend, backend_name
 from lat_tuner.data import fingerprint
 from lat_tuner.errors import TunerError
-from lat_tuner.search import (
-    CMAESSettings,
-    DESettings,
-    SearchOutcome,
-    SearchSettings,
-    check_resume,
-    check_resume_cmaes,
-    run_cmaes,
-    run_de,
-)
-from lat_tuner.search.de import OnGeneration
+from lat_tuner.search import SearchOutcome, SearchSettings
+from lat_tuner.search.generations import OnGeneration
+from lat_tuner.search.optimizers import optimizer_of
 from lat_tuner.search.problem import BOUNDS, cfp_from_variables, cfp_rows, initial_variables
 
 
@@ -64,10 +56,7 @@ def check_checkpoint(
     tuning ``tune(train, dcfp, settings, <backend named backend>)``: before a
     caller starts an expensive backend."""
     identity = _identity(train, dcfp, backend)
-    if isinstance(settings, CMAESSettings):
-        check_resume_cmaes(path, BOUNDS, initial_variables(dcfp), settings, identity)
-    else:
-        check_resume(path, BOUNDS, initial_variables(dcfp), settings, identity)
+    optimizer_of(settings).check_resume(path, BOUNDS, initial_variables(dcfp), settings, identity)
 
 
 def tune(
@@ -91,15 +80,11 @@ def tune(
     """
     if not train:
         raise TunerError("no training sections to tune on")
-    if not isinstance(settings, (DESettings, CMAESSettings)):
-        raise TunerError(
-            f"settings must be a DESettings or CMAESSettings, got {type(settings).__name__}"
-        )
+    search = optimizer_of(settings).run  # TunerError for settings of no search
     start = time.perf_counter()
     x0 = initial_variables(dcfp)
     name = backend_name(backend)
     identity = _identity(train, dcfp, name)
-    search = run_cmaes if isinstance(settings, CMAESSettings) else run_de
     outcome = search(
         lambda population: backend.costs(cfp_rows(population)),
         BOUNDS,

@@ -15,14 +15,8 @@ from lat_planner.weights import DesiredCostFunctionParameters
 
 from lat_tuner.backends.base import BACKENDS
 from lat_tuner.paper_sets import SET_NAMES, paper_dcfp
-from lat_tuner.search import (
-    INITS,
-    OPTIMIZERS,
-    STRATEGIES,
-    CMAESSettings,
-    DESettings,
-    SearchSettings,
-)
+from lat_tuner.search import INITS, STRATEGIES, CMAESSettings, DESettings, SearchSettings
+from lat_tuner.search.optimizers import DEFAULT_OPTIMIZER, OPTIMIZERS
 
 _DEFAULTS = DESettings()
 _CMAES_DEFAULTS = CMAESSettings()
@@ -58,18 +52,17 @@ def mutation_argument(text: str) -> float | tuple[float, float]:
     raise argparse.ArgumentTypeError(f"F or FMIN,FMAX, got {text!r}")
 
 
-DE_ONLY = ("strategy", "mutation", "recombination", "init")
-CMAES_ONLY = ("sigma0",)
+_NAMES = ", ".join(OPTIMIZERS)
 
 
 def optimizers_argument(text: str) -> list[str]:
-    """``de``, ``cmaes`` or both, comma-separated (``experiment --optimizer de,cmaes``)."""
+    """Names of the registry's optimizers, comma-separated (``experiment --optimizer
+    de,cmaes``)."""
     names = [part.strip().lower() for part in text.split(",")]
     for name in names:
         if name not in OPTIMIZERS:
             raise argparse.ArgumentTypeError(
-                f"{name!r} is not an optimizer: give {', '.join(OPTIMIZERS)} or both, "
-                f"comma-separated"
+                f"{name!r} is not an optimizer: give one or more of {_NAMES}, comma-separated"
             )
     if len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"an optimizer is named twice in {text!r}")
@@ -81,23 +74,22 @@ def add_search_arguments(parser: argparse.ArgumentParser, several: bool = False)
 
     ``several``: ``--optimizer`` takes a comma-separated list (experiment).
     """
-    group = parser.add_argument_group(
-        "search (differential evolution, or CMA-ES with --optimizer cmaes)"
-    )
+    described = "; ".join(f"{o.name}: {o.full_name}" for o in OPTIMIZERS.values())
+    group = parser.add_argument_group(f"search ({described})")
     if several:
         group.add_argument(
             "--optimizer",
             type=optimizers_argument,
-            default=["de"],
-            metavar="de|cmaes|de,cmaes",
-            help="run each named optimizer on every set (default de)",
+            default=[DEFAULT_OPTIMIZER],
+            metavar="|".join(OPTIMIZERS) + "|" + ",".join(OPTIMIZERS),
+            help=f"run each named optimizer on every set (default {DEFAULT_OPTIMIZER})",
         )
     else:
         group.add_argument(
             "--optimizer",
-            choices=OPTIMIZERS,
-            default="de",
-            help="differential evolution (default, scipy's solver) or CMA-ES (cmaes.CMA)",
+            choices=tuple(OPTIMIZERS),
+            default=DEFAULT_OPTIMIZER,
+            help=f"the search (default {DEFAULT_OPTIMIZER}): {described}",
         )
     group.add_argument(
         "--seed",
@@ -163,17 +155,14 @@ def _optimizers(args: argparse.Namespace) -> list[str]:
 def check_optimizer_options(args: argparse.Namespace) -> None:
     """Refuse an option given for an optimizer that none of ``--optimizer`` names."""
     names = _optimizers(args)
-    for options, owner, full_name in (
-        (DE_ONLY, "de", "differential evolution"),
-        (CMAES_ONLY, "cmaes", "CMA-ES"),
-    ):
-        if owner in names:
+    for owner in OPTIMIZERS.values():
+        if owner.name in names:
             continue
-        for option in options:
+        for option in owner.own_options:
             if getattr(args, option, None) is not None:
                 raise ValueError(
-                    f"--{option} is an option of {full_name} (--optimizer {owner}): it has no "
-                    f"meaning for --optimizer {','.join(names)}"
+                    f"--{option} is an option of {owner.full_name} (--optimizer {owner.name}): "
+                    f"it has no meaning for --optimizer {','.join(names)}"
                 )
 
 
@@ -185,31 +174,7 @@ def search_settings(args: argparse.Namespace, optimizer: str | None = None) -> S
     """
     check_optimizer_options(args)
     name = optimizer if optimizer is not None else _optimizers(args)[0]
-    if name == "cmaes":
-        return CMAESSettings(
-            seed=args.seed,
-            popsize=args.popsize,
-            maxiter=args.maxiter,
-            tol=args.tol,
-            atol=args.atol,
-            sigma0=_CMAES_DEFAULTS.sigma0 if args.sigma0 is None else args.sigma0,
-        )
-
-    def given(option: str) -> object:
-        value = getattr(args, option)
-        return getattr(_DEFAULTS, option) if value is None else value
-
-    return DESettings(
-        seed=args.seed,
-        popsize=given("popsize"),  # type: ignore[arg-type]
-        maxiter=args.maxiter,
-        tol=args.tol,
-        atol=args.atol,
-        strategy=given("strategy"),  # type: ignore[arg-type]
-        mutation=given("mutation"),  # type: ignore[arg-type]
-        recombination=given("recombination"),  # type: ignore[arg-type]
-        init=given("init"),  # type: ignore[arg-type]
-    )
+    return OPTIMIZERS[name].settings_from_options(vars(args))
 
 
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:

@@ -38,7 +38,6 @@ from lat_tuner.speed_schedule import breakpoints_from_kmh
 from lat_tuner.tune import TuneResult, check_checkpoint, tune
 
 PROG = "lat_tuner tune"
-PROGRESS_NAMES = {"de": "DE", "cmaes": "CMA-ES"}
 
 
 def build_parser() -> OneLineArgumentParser:
@@ -277,7 +276,7 @@ def run(
 
         progress = tqdm(
             total=settings.maxiter,
-            desc=PROGRESS_NAMES[settings.optimizer],
+            desc=settings.label,
             unit="gen",
             file=sys.stderr,
             dynamic_ncols=True,
@@ -325,7 +324,7 @@ def run(
         validate(args.out, report, result, data)
     print(
         f"wrote {args.out}/tuned.yaml, report.json, report.md "
-        f"({PROGRESS_NAMES[settings.optimizer]}: {result.outcome.generations} generations, "
+        f"({settings.label}: {result.outcome.generations} generations, "
         f"{result.outcome.evaluations} candidate evaluations, {result.wall_time_s:.1f} s)"
     )
     return 0

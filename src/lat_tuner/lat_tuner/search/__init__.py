@@ -7,6 +7,7 @@
 - ``generations``: the generation loop both share (record, checkpoint, callback, stop);
 - ``scipy_de_state``: the one module that touches scipy's private solver;
 - ``cmaes_state``: the one module that touches the state of ``cmaes.CMA``;
+- ``optimizers``: the registry of the ``--optimizer`` choice (name -> settings, run, resume check);
 - ``checkpoint``: ``checkpoint.npz``, written atomically, checked on reading.
 
 ``lat_tuner.tune`` runs either with a backend from ``lat_tuner.backends``.
@@ -18,7 +19,7 @@ from lat_tuner.search.de import DEOutcome, check_resume, run_de
 from lat_tuner.search.outcome import SearchOutcome
 from lat_tuner.search.settings import (
     INITS,
-    OPTIMIZERS,
+    OPTIMIZER_NAMES,
     STRATEGIES,
     CMAESSettings,
     DESettings,
@@ -27,7 +28,7 @@ from lat_tuner.search.settings import (
 
 __all__ = [
     "INITS",
-    "OPTIMIZERS",
+    "OPTIMIZER_NAMES",
     "STRATEGIES",
     "CMAESSettings",
     "DEOutcome",

@@ -27,13 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lat_tuner.errors import CheckpointError
+from lat_tuner.search.settings import FULL_NAMES, OPTIMIZER_NAMES
 from lat_tuner.search.state import SolverState
 
 # 1: population, energies and rng only (could not resume exactly); 2: DE only,
 # with "scipy_version" (still read, as DE); 3: "optimizer" and "library_version".
 FORMAT = 3
-OPTIMIZERS = ("de", "cmaes")
-_OPTIMIZER_NAMES = {"de": "differential evolution", "cmaes": "CMA-ES"}
+OPTIMIZERS = OPTIMIZER_NAMES
 FILE_NAME = "checkpoint.npz"
 _SOLVER = "solver."
 _META_KEYS = (
@@ -222,7 +222,7 @@ def check_optimizer(data: CheckpointData, optimizer: str, path: Path) -> None:
     """Refuse a checkpoint written by the other optimizer."""
     if data.optimizer != optimizer:
         raise CheckpointError(
-            f"checkpoint {path} is of a {_OPTIMIZER_NAMES[data.optimizer]} search "
+            f"checkpoint {path} is of a {FULL_NAMES[data.optimizer]} search "
             f"(--optimizer {data.optimizer}), this run is --optimizer {optimizer}: "
             "start without --resume or use another --out"
         )

@@ -29,12 +29,13 @@ from lat_tuner.search.checkpoint import (
     check_optimizer,
     read_checkpoint,
 )
-from lat_tuner.search.de import Objective, search_identity
 from lat_tuner.search.generations import (
     GenerationSummary,
+    Objective,
     OnGeneration,
     ResumePoint,
     run_generations,
+    search_identity,
     with_diverged_as_worst,
 )
 from lat_tuner.search.outcome import SearchOutcome
@@ -46,7 +47,7 @@ def _resumable(
     checkpoint: Path, run: cmaes_state.CMAESRun, identity: dict[str, Any]
 ) -> CheckpointData:
     data = read_checkpoint(checkpoint)
-    check_optimizer(data, "cmaes", checkpoint)
+    check_optimizer(data, CMAESSettings.optimizer, checkpoint)
     check_identity(data, identity, checkpoint)
     cmaes_state.restore(run, data.solver, str(checkpoint))
     if run.optimizer.generation != data.generation:
@@ -126,7 +127,7 @@ def run_cmaes(
 class _CMAESSearch:
     """A ``cmaes.CMA`` run as a :class:`~lat_tuner.search.generations.GenerationSearch`."""
 
-    optimizer = "cmaes"
+    optimizer = CMAESSettings.optimizer
 
     def __init__(
         self, objective: Objective, run: cmaes_state.CMAESRun, settings: CMAESSettings

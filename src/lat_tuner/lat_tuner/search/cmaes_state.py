@@ -39,6 +39,8 @@ from lat_tuner.errors import CheckpointError, SolverVersionError, TunerError
 from lat_tuner.search.settings import CMAESSettings
 from lat_tuner.search.state import SolverState
 
+_PACKAGE = "cmaes"  # the distribution whose version a checkpoint records
+
 CMAES_VERSION = "0.13.1"
 MT19937_KEY_LENGTH = 624
 
@@ -121,7 +123,7 @@ class CMAESRun:
 
 def check_cmaes_version() -> None:
     """Refuse a cmaes release other than the one the tables were written for."""
-    installed = version("cmaes")
+    installed = version(_PACKAGE)
     if installed != CMAES_VERSION:
         raise SolverVersionError(
             f"lat_tuner.search.cmaes_state was written against cmaes {CMAES_VERSION} "
@@ -221,7 +223,7 @@ def capture(run: CMAESRun) -> SolverState:
     unknown = unknown_attributes(optimizer)
     if unknown:
         raise SolverVersionError(
-            f"cmaes {version('cmaes')}'s CMA has attributes that lat_tuner.search.cmaes_state "
+            f"cmaes {version(_PACKAGE)}'s CMA has attributes that lat_tuner.search.cmaes_state "
             f"does not know: {', '.join(unknown)}"
         )
     attributes = vars(optimizer)
@@ -238,7 +240,7 @@ def capture(run: CMAESRun) -> SolverState:
     }
     for name, value in run_values.items():
         kinds[name], arrays[name] = _encode(name, value)
-    return SolverState(arrays, kinds, rng_state(optimizer._rng), version("cmaes"))
+    return SolverState(arrays, kinds, rng_state(optimizer._rng), version(_PACKAGE))
 
 
 def _same(a: object, b: object) -> bool:
@@ -345,7 +347,7 @@ def restore(run: CMAESRun, state: SolverState, source: str) -> None:
     :class:`CheckpointError` and leaves ``run`` as it was.
     """
     where = f"checkpoint {source}"
-    installed = version("cmaes")
+    installed = version(_PACKAGE)
     if state.library_version != installed:
         raise CheckpointError(
             f"{where} was written with cmaes {state.library_version}, this is cmaes "

@@ -11,8 +11,7 @@ for bit those of the uninterrupted run (tested for every strategy).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import asdict
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,43 +28,28 @@ from lat_tuner.search.checkpoint import (
 )
 from lat_tuner.search.generations import (
     GenerationSummary,
+    Objective,
     OnGeneration,
     ResumePoint,
     run_generations,
+    search_identity,
     with_diverged_as_worst,
 )
 from lat_tuner.search.outcome import SearchOutcome
-from lat_tuner.search.settings import CMAESSettings, DESettings, spread_converged
+from lat_tuner.search.settings import DESettings, spread_converged
 from lat_tuner.search.state import SolverState
 
-Objective = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 __all__ = ["DEOutcome", "Objective", "OnGeneration", "check_resume", "run_de", "search_identity"]
 
 
 DEOutcome = SearchOutcome  # its name before CMA-ES came beside DE
 
 
-def search_identity(
-    bounds: Sequence[tuple[float, float]],
-    x0: NDArray[np.float64],
-    settings: DESettings | CMAESSettings,
-    identity: dict[str, Any] | None,
-) -> dict[str, Any]:
-    """What a checkpoint must match to be resumed: settings (seed included), box,
-    start and the caller's ``identity`` (data fingerprint, DCFP, backend...)."""
-    return {
-        **asdict(settings),
-        "bounds": [list(map(float, b)) for b in bounds],
-        "x0": [float(v) for v in x0],
-        **(identity or {}),
-    }
-
-
 def _resumable(
     checkpoint: Path, solver: scipy_de_state.Solver, identity: dict[str, Any]
 ) -> CheckpointData:
     data = read_checkpoint(checkpoint)
-    check_optimizer(data, "de", checkpoint)
+    check_optimizer(data, DESettings.optimizer, checkpoint)
     check_identity(data, identity, checkpoint)
     scipy_de_state.restore(solver, data.solver, str(checkpoint))
     return data

@@ -12,7 +12,8 @@ leaves that generation resumable), and the stop.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
@@ -152,3 +153,23 @@ def run_generations(
         history,
         time.perf_counter() - clock,
     )
+
+
+Objective = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+"""A population (rows of search variables) -> its costs: what every search minimises."""
+
+
+def search_identity(
+    bounds: Sequence[tuple[float, float]],
+    x0: NDArray[np.float64],
+    settings: DESettings | CMAESSettings,
+    identity: dict[str, Any] | None,
+) -> dict[str, Any]:
+    """What a checkpoint must match to be resumed: settings (seed included), box,
+    start and the caller's ``identity`` (data fingerprint, DCFP, backend...)."""
+    return {
+        **asdict(settings),
+        "bounds": [list(map(float, b)) for b in bounds],
+        "x0": [float(v) for v in x0],
+        **(identity or {}),
+    }

@@ -32,17 +32,6 @@ STRATEGIES = (
     "best2bin",
 )
 INITS = ("latinhypercube", "random", "sobol", "halton")
-OPTIMIZERS = ("de", "cmaes")
-METHODS = {  # what each optimizer is, as the report says it
-    "de": (
-        "differential evolution: scipy's DifferentialEvolutionSolver stepped a "
-        "generation at a time (vectorized, deferred updating, no polish)"
-    ),
-    "cmaes": (
-        "CMA-ES: cmaes.CMA asked for a whole population per generation, evaluated at once, "
-        "with the box as its bounds; the result is the best candidate evaluated"
-    ),
-}
 
 
 def _is_int(value: object) -> bool:
@@ -68,7 +57,13 @@ class DESettings:
     objective. No gradient polish: the search ends with the best member.
     """
 
-    optimizer: ClassVar[str] = "de"
+    optimizer: ClassVar[str] = "de"  # the name in --optimizer, checkpoints and reports
+    label: ClassVar[str] = "DE"  # short, for progress bars and tables
+    full_name: ClassVar[str] = "differential evolution"
+    method: ClassVar[str] = (  # what the search is, as the report says it
+        "differential evolution: scipy's DifferentialEvolutionSolver stepped a "
+        "generation at a time (vectorized, deferred updating, no polish)"
+    )
 
     seed: int = 0
     popsize: int = 15
@@ -159,7 +154,13 @@ class CMAESSettings:
     beta = 1) and ends with the best candidate it evaluated.
     """
 
-    optimizer: ClassVar[str] = "cmaes"
+    optimizer: ClassVar[str] = "cmaes"  # the name in --optimizer, checkpoints and reports
+    label: ClassVar[str] = "CMA-ES"
+    full_name: ClassVar[str] = "CMA-ES"
+    method: ClassVar[str] = (
+        "CMA-ES: cmaes.CMA asked for a whole population per generation, evaluated at once, "
+        "with the box as its bounds; the result is the best candidate evaluated"
+    )
 
     seed: int = 0
     popsize: int | None = None
@@ -184,3 +185,6 @@ class CMAESSettings:
 
 
 SearchSettings = DESettings | CMAESSettings
+SETTINGS_TYPES: tuple[type[DESettings], type[CMAESSettings]] = (DESettings, CMAESSettings)
+OPTIMIZER_NAMES: tuple[str, ...] = tuple(t.optimizer for t in SETTINGS_TYPES)
+FULL_NAMES: dict[str, str] = {t.optimizer: t.full_name for t in SETTINGS_TYPES}
