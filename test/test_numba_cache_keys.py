@@ -84,4 +84,8 @@ def test_the_derived_callees_hold_the_known_kernels() -> None:
     planner = "src/lat_planner/lat_planner"
     assert f"{planner}/structured_qp.py" in CALLEES[f"{closed_loop}/block_kernel.py"]
     assert f"{closed_loop}/pair_kernel.py" in CALLEES[f"{closed_loop}/block_kernel.py"]
-    assert CALLEES[f"{closed_loop}/pair_kernel.py"] == [f"{planner}/structured_qp.py"]
+    assert CALLEES[f"{closed_loop}/pair_kernel.py"] == [
+        f"{planner}/structured_qp.py",
+        f"{planner}/vehicle_model.py",
+    ]
+    assert CALLEES[f"{planner}/structured_qp.py"] == [f"{planner}/vehicle_model.py"]

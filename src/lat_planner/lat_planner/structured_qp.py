@@ -24,6 +24,9 @@ faster kernel; the fast evaluator (``lat_sim.closed_loop.fast_evaluator``)
 calls it at every closed-loop step.
 """
 
+# What this file compiles in from other files (test/test_numba_cache_keys.py):
+# numba cache key: 025ef681540648cc
+
 from __future__ import annotations
 
 import math
@@ -31,6 +34,8 @@ import math
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
+
+from lat_planner.vehicle_model import step_model
 
 # Tolerances of the active-set method: a free input leaves the box only if it
 # is outside by more than this fraction of the box width, a bound input is
@@ -55,24 +60,6 @@ def box_tolerance(lo: float, hi: float) -> float:
     _BOX_TOL of the box width (of 1 where a bound is infinite)."""
     span = hi - lo if math.isfinite(hi - lo) else 1.0
     return _BOX_TOL * span
-
-
-@njit(cache=True, inline="always")
-def step_model(v: float, ts: float):  # type: ignore[no-untyped-def]
-    """Non-trivial entries of A_k, B_k, D_k of paper eq. 1 for speed v."""
-    vt = v * ts
-    a01 = vt
-    a02 = vt * vt / 2.0
-    a03 = vt * vt * ts / 6.0
-    a12 = vt
-    a13 = vt * ts / 2.0
-    a23 = ts
-    b0 = vt * vt * ts * ts / 24.0
-    b1 = vt * ts * ts / 6.0
-    b2 = ts * ts / 2.0
-    b3 = ts
-    d0 = -vt
-    return a01, a02, a03, a12, a13, a23, b0, b1, b2, b3, d0
 
 
 @njit(cache=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 STATE_DIM = 4
@@ -61,3 +62,23 @@ def step(
 ) -> NDArray[np.float64]:
     """One step ``x_{k+1} = A x_k + B u_k + D z_k`` (paper eq. 1) for unstacked matrices."""
     return model.A @ state + model.B * u + model.D * z
+
+
+@njit(cache=True, inline="always")
+def step_model(v: float, ts: float) -> tuple[float, ...]:
+    """Non-trivial entries of A_k, B_k, D_k of paper eq. 1 for speed v, as the compiled
+    kernels use them: ``a01, a02, a03, a12, a13, a23, b0..b3, d0`` (the entries of
+    :func:`discrete_model` off the unit diagonal; a test holds the two equal)."""
+    vt = v * ts
+    a01 = vt
+    a02 = vt * vt / 2.0
+    a03 = vt * vt * ts / 6.0
+    a12 = vt
+    a13 = vt * ts / 2.0
+    a23 = ts
+    b0 = vt * vt * ts * ts / 24.0
+    b1 = vt * ts * ts / 6.0
+    b2 = ts * ts / 2.0
+    b3 = ts
+    d0 = -vt
+    return a01, a02, a03, a12, a13, a23, b0, b1, b2, b3, d0

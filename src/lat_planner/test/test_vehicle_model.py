@@ -55,3 +55,21 @@ def test_step_is_linear_update() -> None:
     # On the reference with theta = theta_ref and no curvature nothing moves.
     still = np.array([0.0, 0.3, 0.0, 0.0])
     np.testing.assert_allclose(step(model, still, 0.0, 0.3), still, atol=1e-16)
+
+
+@pytest.mark.parametrize("v", [0.0, 3.5, 13.9, 27.8])
+@pytest.mark.parametrize("ts", [0.05, 0.1])
+def test_the_kernels_step_model_is_the_discrete_model(v: float, ts: float) -> None:
+    """step_model (what the compiled kernels use) gives the entries of discrete_model off
+    the unit diagonal, and nothing else is non-zero there."""
+    from lat_planner.vehicle_model import step_model
+
+    a01, a02, a03, a12, a13, a23, b0, b1, b2, b3, d0 = step_model(v, ts)
+    model = discrete_model(v, ts)
+    A = np.eye(4)
+    A[0, 1:] = a01, a02, a03
+    A[1, 2:] = a12, a13
+    A[2, 3] = a23
+    np.testing.assert_allclose(model.A, A, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(model.B, [b0, b1, b2, b3], rtol=1e-15, atol=0)
+    np.testing.assert_allclose(model.D, [d0, 0.0, 0.0, 0.0], rtol=1e-15, atol=0)

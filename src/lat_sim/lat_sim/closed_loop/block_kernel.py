@@ -21,14 +21,14 @@ own cells, so the result does not depend on the threads' schedule.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 253f3d3ebba71478
+# numba cache key: 39ce55773290826f
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from lat_planner.structured_qp import step_model
+from lat_planner.vehicle_model import step_model
 from numba import njit, prange
 
 from lat_sim.closed_loop.pair_kernel import ACTIVE_SET_FAILED, NOT_FINITE, OK

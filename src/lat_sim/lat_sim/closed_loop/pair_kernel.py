@@ -12,7 +12,7 @@ runs this one.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: b60c296ecb39eebe
+# numba cache key: 6ce7bbb40d691484
 
 from __future__ import annotations
 
@@ -24,8 +24,8 @@ from lat_planner.structured_qp import (
     WORK_ROWS,
     plan_bounded,
     riccati_gains,
-    step_model,
 )
+from lat_planner.vehicle_model import step_model
 from numba import njit, prange
 
 # Status of a (candidate, section) pair after the kernel.

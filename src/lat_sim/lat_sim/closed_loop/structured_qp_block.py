@@ -41,7 +41,7 @@ rounds, then the dual method), exactly as the scalar kernel.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: b60c296ecb39eebe
+# numba cache key: 6ce7bbb40d691484
 
 from __future__ import annotations
 
@@ -53,8 +53,8 @@ from lat_planner.structured_qp import (
     WORK_ROWS,
     box_tolerance,
     plan_bounded_from,
-    step_model,
 )
+from lat_planner.vehicle_model import step_model
 from numba import njit
 from numpy.typing import NDArray
 
