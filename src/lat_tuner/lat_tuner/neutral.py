@@ -30,7 +30,10 @@ from typing import NamedTuple
 
 import numpy as np
 from lat_planner.structured_qp import solve_plan
-from lat_planner.weights import CostFunctionParameters
+from lat_planner.weights import (
+    WEIGHT_NAMES,
+    CostFunctionParameters,
+)
 from lat_sim.closed_loop.reference_switch import planner_initial_state
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, run_closed_loop
@@ -44,14 +47,6 @@ from lat_tuner.paper_sets import SET_NAMES, paper_dcfp
 
 #: The probe planners: the paper's sets A-J (Table 1) with beta = 1.
 PROBE_SETS = SET_NAMES
-#: Names of the neutral weights, as the planner's ROS parameters (DESIGN section 4).
-WEIGHT_NAMES = (
-    "w_lateral_offset",
-    "w_heading",
-    "w_curvature",
-    "w_curvature_rate",
-    "w_curvature_accel",
-)
 #: The paper's mean absolute deviations of d, theta, kappa, kappa_dot on its test data.
 PAPER_MEAN_ABS_DEVIATIONS = (0.119, 5.86e-3, 0.591e-3, 1.33e-3)
 #: ... and its maximum absolute deviations.

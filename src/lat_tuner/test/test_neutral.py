@@ -5,11 +5,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lat_planner.weights import WEIGHT_NAMES
 from lat_sim.closed_loop.simulation import simulate_section
 from lat_tuner.cli import neutral as neutral_cli
 from lat_tuner.neutral import (
     PROBE_SETS,
-    WEIGHT_NAMES,
     closed_loop,
     deviations,
     load_all_sections,

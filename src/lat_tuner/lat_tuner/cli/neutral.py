@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from lat_planner.weights import WEIGHT_NAMES
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
 from lat_sim.errors import SimError
 
@@ -26,7 +27,6 @@ from lat_tuner.cli.experiment import parse_sets
 from lat_tuner.errors import TunerError
 from lat_tuner.neutral import (
     PROBE_SETS,
-    WEIGHT_NAMES,
     load_all_sections,
     neutral_cfp,
     neutral_weights,
