@@ -9,7 +9,7 @@ from lat_sim.data.mcap_salvage import salvage_mcap
 from lat_sim.errors import BagError
 from mcap.reader import make_reader
 
-from .bag_samples import LANE, ODOM, ODOM_TYPE, PATH_TYPE, good_messages, stamp, write_messages
+from ..bag_samples import LANE, ODOM, ODOM_TYPE, PATH_TYPE, good_messages, stamp, write_messages
 
 ROWS = 4000  # enough odometry for several 1 MiB chunks uncompressed, 3 chunks with zstd
 

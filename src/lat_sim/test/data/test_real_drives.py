@@ -45,7 +45,7 @@ KMH = 1.0 / 3.6
 
 def _data_dir() -> Path:
     env = os.environ.get("LAT_REAL_DATA")
-    return Path(env) if env else Path(__file__).parents[3] / "data" / "real"
+    return Path(env) if env else Path(__file__).parents[4] / "data" / "real"
 
 
 @pytest.fixture(scope="module")

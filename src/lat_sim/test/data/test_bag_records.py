@@ -12,7 +12,7 @@ from lat_sim.data.bag_records import TopicRecords, read_into, read_topic_records
 from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.errors import BagError
 
-from .bag_samples import (
+from ..bag_samples import (
     LANE,
     NS,
     ODOM,

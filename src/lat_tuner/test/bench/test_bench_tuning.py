@@ -76,7 +76,7 @@ def test_the_ros_backend_figure_replays_sections_with_geometry(
             pass
 
     monkeypatch.setattr(ros_pairs, "RosBackend", FakeBackend)
-    monkeypatch.chdir(Path(__file__).resolve().parents[3])  # the bag path is the workspace's
+    monkeypatch.chdir(Path(__file__).resolve().parents[4])  # the bag path is the workspace's
     figures = {name: value for name, value, _ in tuning.ros_backend_figures()}
     assert len(seen) == 2 and all(s.geometry is not None for s in seen[0])
     assert [s.steps - 1 for s in seen[0]] == [70, 70]

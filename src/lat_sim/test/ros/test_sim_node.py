@@ -28,7 +28,7 @@ def sim_node():
     return sim_node
 
 
-BAGS = Path(__file__).resolve().parents[3] / "bags"
+BAGS = Path(__file__).resolve().parents[4] / "bags"
 # Measured here (whole bags, set A): ROS vs offline J 2.5e-5 (synthetic_highway),
 # 2.2e-4 (udacity_hmb1), 2.0e-4 (comma2k19_example1): the planner projects the
 # vehicle onto the estimate and reads the reference from its foot, offline uses the

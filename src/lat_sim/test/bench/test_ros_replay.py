@@ -9,7 +9,7 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
-BAG = Path(__file__).resolve().parents[3] / "bags" / "comma2k19_example1"
+BAG = Path(__file__).resolve().parents[4] / "bags" / "comma2k19_example1"
 
 
 def test_replay_figures_of_a_few_steps(

@@ -30,7 +30,7 @@ from lat_tuner.search.problem import BOUNDS
 from lat_tuner.search.settings import CMAESSettings
 
 X0 = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
-REQUIREMENTS = Path(__file__).resolve().parents[3] / "requirements.txt"
+REQUIREMENTS = Path(__file__).resolve().parents[4] / "requirements.txt"
 VARIANTS = [
     CMAESSettings(seed=1),
     CMAESSettings(seed=2, popsize=1, sigma0=0.05),

@@ -17,7 +17,7 @@ from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
 from lat_sim.data.prepare import prepare_drive
 from lat_sim.data.synthetic import Road
 
-from .drive_records import write_drive
+from ..drive_records import write_drive
 
 STOP_S, GO_S = (20.0, 25.0)  # standing still from 20 s to 25 s
 ROAD = Road.from_segments(

@@ -16,7 +16,7 @@ from lat_sim.closed_loop.section import PreparedSection
 
 pytestmark = pytest.mark.ros
 
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[4]
 COMMA_BAG = ROOT / "bags" / "comma2k19_example1"
 SET_A = "14.9,3.38e4,1.61e6,2.34e5,8.46e3"
 DCFP = DesiredCostFunctionParameters.from_sequence([float(x) for x in SET_A.split(",")])

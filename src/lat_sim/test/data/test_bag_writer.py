@@ -15,7 +15,7 @@ from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.errors import BagError
 from mcap.reader import make_reader
 
-from .bag_samples import LANE, NS, ODOM, ODOM_TYPE, PATH_TYPE, at, make_drive, with_speed
+from ..bag_samples import LANE, NS, ODOM, ODOM_TYPE, PATH_TYPE, at, make_drive, with_speed
 
 
 def chunk_compressions(file: Path) -> list[str]:

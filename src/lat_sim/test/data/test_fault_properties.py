@@ -38,8 +38,8 @@ from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
 from lat_sim.data.synthetic import random_sections
 from lat_sim.errors import SectionFormatError
 
-from .bag_samples import LANE, ODOM, write_messages
-from .drive_records import drive_records
+from ..bag_samples import LANE, ODOM, write_messages
+from ..drive_records import drive_records
 
 
 def fast(examples: int) -> settings:

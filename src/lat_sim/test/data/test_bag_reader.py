@@ -14,7 +14,7 @@ from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.errors import BagError
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from .bag_samples import (
+from ..bag_samples import (
     LANE,
     ODOM,
     ODOM_TYPE,

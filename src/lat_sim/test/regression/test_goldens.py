@@ -11,7 +11,7 @@ import pytest
 from lat_planner.planner_parameters import PlannerParameters
 from lat_sim.regression import goldens
 
-BAGS = Path(__file__).resolve().parents[3] / "bags"
+BAGS = Path(__file__).resolve().parents[4] / "bags"
 
 
 def arrays(scale: float = 1.0) -> dict[str, np.ndarray]:

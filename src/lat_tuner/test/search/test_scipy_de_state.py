@@ -29,7 +29,7 @@ from lat_tuner.search.scipy_de_state import (
 )
 
 X0 = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
-REQUIREMENTS = Path(__file__).resolve().parents[3] / "requirements.txt"
+REQUIREMENTS = Path(__file__).resolve().parents[4] / "requirements.txt"
 
 
 def cheap(x: np.ndarray) -> np.ndarray:

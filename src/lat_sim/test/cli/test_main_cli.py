@@ -15,7 +15,7 @@ from lat_sim.cli import main as lat_sim_main
 from lat_sim.closed_loop.section import save_section
 from lat_sim.data.synthetic import random_sections
 
-SRC = Path(__file__).resolve().parents[2]
+SRC = Path(__file__).resolve().parents[3]
 DCFP = "14.9,3.38e4,1.61e6,2.34e5,8.46e3"
 
 

@@ -14,7 +14,7 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[4]
 COMMA_BAG = ROOT / "bags" / "comma2k19_example1"
 NAMESPACE = "/play_test"
 NAMESPACE_20 = "/play_test20"

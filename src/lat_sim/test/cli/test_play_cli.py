@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReaderError
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[4]
 COMMA_BAG = ROOT / "bags" / "comma2k19_example1"
 NAMESPACE = "/play_cli"
 PLANNED_FRACTION = 0.95
