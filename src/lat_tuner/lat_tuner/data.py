@@ -21,6 +21,9 @@ class TuningData(NamedTuple):
     test: list[PreparedSection]
     source: str
     split: str  # "given" (train/ and test/ folders) or "made" (split here)
+    # The test share of the duration asked for: None when the split was given, 0 for
+    # no test set (report.json's small_split warning compares the split's share to it).
+    test_fraction: float | None = None
 
 
 def _is_bag(path: Path) -> bool:
@@ -91,11 +94,11 @@ def load_tuning_data(
             )
         fraction = PAPER_TEST_FRACTION if test_fraction is None else test_fraction
         if fraction == 0.0:  # no test set: a single section can be tuned too
-            return TuningData(sections, [], ", ".join(map(str, paths)), "none (no test set)")
+            return TuningData(sections, [], ", ".join(map(str, paths)), "none (no test set)", 0.0)
         split = split_sections(sections, fraction, seed)
     except SimError as err:
         raise TunerError(str(err)) from err
-    return TuningData(split.train, split.test, ", ".join(map(str, paths)), "made")
+    return TuningData(split.train, split.test, ", ".join(map(str, paths)), "made", fraction)
 
 
 def raw_bags(paths: Sequence[str | Path]) -> list[Path]:

@@ -12,14 +12,20 @@ from __future__ import annotations
 import json
 import math
 import platform
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
 from lat_planner.vehicle_model import STATE_NAMES
-from lat_planner.weights import CostFunctionParameters, SpeedScheduledCFP
+from lat_planner.weights import (
+    CostFunctionParameters,
+    DesiredCostFunctionParameters,
+    SpeedScheduledCFP,
+)
+from lat_sim.closed_loop.cost import stage_costs
 from lat_sim.closed_loop.driving_dynamics import (
     OFFSET_LIMIT_M,
     PERCENTILE,
@@ -27,11 +33,20 @@ from lat_sim.closed_loop.driving_dynamics import (
     driving_dynamics,
     section_dynamics,
 )
+from lat_sim.closed_loop.evaluation import Evaluation
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
+from lat_sim.data.split import duration_s
 
+from lat_tuner.change_interval import paired_change_interval, relative_change
 from lat_tuner.data import TuningData, fingerprint
+from lat_tuner.report_warnings import (
+    SectionStageCosts,
+    SplitFacts,
+    WarningFacts,
+    report_warnings,
+)
 from lat_tuner.search.problem import scaled_like
 from lat_tuner.search.settings import METHODS
 from lat_tuner.tune import TuneResult
@@ -86,8 +101,56 @@ def state_deviations(results: Sequence[ClosedLoopResult]) -> dict[str, dict[str,
     }
 
 
-def _relative_change(before: float, after: float) -> float:
-    return (after - before) / before if before else float("nan")
+def section_shares(before: Evaluation, after: Evaluation) -> list[dict[str, object]]:
+    """Each section's J and its share of the split's J, for the DCFP planner (``before``)
+    and the tuned planner (``after``): report.json's ``costs.<split>.sections``."""
+    return [
+        {
+            "name": a.name,
+            "steps": a.steps,
+            "dcfp_planner": a.cost,
+            "tuned_planner": b.cost,
+            "dcfp_planner_share": a.cost / before.total_cost if before.total_cost else math.nan,
+            "tuned_planner_share": b.cost / after.total_cost if after.total_cost else math.nan,
+        }
+        for a, b in zip(before.sections, after.sections, strict=True)
+    ]
+
+
+def relative_test_change(
+    evaluations: tuple[Evaluation, Evaluation] | None, seed: int
+) -> dict[str, object]:
+    """report.json's ``test_change``: the relative test change with its paired-bootstrap
+    95 % interval over whole test sections (:mod:`lat_tuner.change_interval`), seeded with
+    the tuning's seed; ``relative`` and ``ci95`` null without a test set."""
+    before = [c.cost for c in evaluations[0].sections] if evaluations else []
+    after = [c.cost for c in evaluations[1].sections] if evaluations else []
+    return paired_change_interval(before, after, seed).as_json()
+
+
+def warning_facts(
+    data: TuningData, stage_costs: dict[str, dict[str, list[SectionStageCosts]]] | None = None
+) -> WarningFacts:
+    """The facts of :func:`lat_tuner.report_warnings.report_warnings` that a report has:
+    the split, and the closed loops' stage costs where they were run."""
+    train_s = sum(duration_s(s) for s in data.train)
+    test_s = sum(duration_s(s) for s in data.test)
+    share = test_s / (train_s + test_s) if train_s + test_s > 0 else 0.0
+    return WarningFacts(
+        split=SplitFacts(len(data.test), share, data.test_fraction), stage_costs=stage_costs
+    )
+
+
+def closed_loop_stage_costs(
+    sections: Sequence[PreparedSection],
+    results: Sequence[ClosedLoopResult],
+    dcfp: DesiredCostFunctionParameters,
+) -> list[SectionStageCosts]:
+    """Each section's stage costs (eq. 11 per row) from the report's closed loops."""
+    return [
+        SectionStageCosts(s.name, s.t - s.t[0], stage_costs(r.states, r.desired, r.inputs, dcfp))
+        for s, r in zip(sections, results, strict=True)
+    ]
 
 
 def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> dict[str, object]:
@@ -95,16 +158,21 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
     dcfp = result.dcfp
     baseline = dcfp.as_planner_parameters(decay=1.0)
     tuned = scaled_like(result.tuned_cfp, dcfp)
-    costs: dict[str, dict[str, float] | None] = {"test": None}  # None: no test set
+    costs: dict[str, dict[str, object] | None] = {"test": None}  # None: no test set
+    evaluations: dict[str, tuple[Evaluation, Evaluation]] = {}
     for label, sections in (("train", data.train), ("test", data.test)):
         if not sections:
             continue
-        before = evaluate(sections, baseline, dcfp, evaluator).total_cost
-        after = evaluate(sections, tuned, dcfp, evaluator).total_cost
+        evaluations[label] = (
+            evaluate(sections, baseline, dcfp, evaluator),
+            evaluate(sections, tuned, dcfp, evaluator),
+        )
+        before, after = (e.total_cost for e in evaluations[label])
         costs[label] = {
             "dcfp_planner": before,
             "tuned_planner": after,
-            "relative_change": _relative_change(before, after),
+            "relative_change": relative_change(before, after),
+            "sections": section_shares(*evaluations[label]),
         }
     outcome = result.outcome
     return {
@@ -113,6 +181,8 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
         "tuned_cfp_normalized": asdict(result.tuned_cfp),
         "initial_cfp": asdict(result.initial_cfp),
         "costs": costs,
+        "test_change": relative_test_change(evaluations.get("test"), result.settings.seed),
+        "warnings": [w.as_json() for w in report_warnings(warning_facts(data))],
         "optimizer": {
             "name": result.settings.optimizer,
             "method": METHODS[result.settings.optimizer],
@@ -261,6 +331,61 @@ def dynamics_markdown(dynamics: dict[str, object]) -> list[str]:
 _PLANNER_NAMES = ("DCFP planner", "tuned planner")
 
 
+def change_interval_text(block: Mapping[str, Any] | None) -> str | None:
+    """One line on the relative test change and its interval (report.md, the printed
+    table); None without a test set."""
+    if not block or block.get("relative") is None:
+        return None
+    relative = float(block["relative"])
+    count = block["sections"]
+    ci95 = block["ci95"]
+    if ci95 is None:
+        return (
+            f"test change {100 * relative:+.2f} %, no interval: {count} test section "
+            "(a paired bootstrap over sections needs at least 2)"
+        )
+    low, high = ci95
+    return (
+        f"test change {100 * relative:+.2f} % (95 % interval {100 * low:+.2f} to "
+        f"{100 * high:+.2f} %: paired bootstrap over {count} test sections, "
+        f"{block['method'].rsplit(', ', 1)[-1]}, {block['resamples']} resamples)"
+    )
+
+
+def change_interval_markdown(block: Mapping[str, Any] | None) -> list[str]:
+    line = change_interval_text(block)
+    return [] if line is None else [f"- {line[0].upper()}{line[1:]}.", ""]
+
+
+def warnings_markdown(warnings: Sequence[Mapping[str, str]]) -> list[str]:
+    """report.md's warnings (report.json ``warnings``), first: they qualify the rest."""
+    if not warnings:
+        return []
+    return ["## Warnings", "", *[f"- {w['kind']}: {w['message']}" for w in warnings], ""]
+
+
+def shares_markdown(costs: Mapping[str, Any]) -> list[str]:
+    """report.md's "Where J comes from": each section's share of its split's J, for the
+    DCFP and the tuned planner (report.json ``costs.<split>.sections``)."""
+    text = ["## Where J comes from", ""]
+    for split in ("train", "test"):
+        block = costs.get(split)
+        if not block or "sections" not in block:
+            continue
+        rows = [[f"{split} section", "rows", "J share, DCFP planner", "J share, tuned planner"]]
+        for row in block["sections"]:
+            rows.append(
+                [
+                    str(row["name"]),
+                    str(row["steps"]),
+                    f"{100 * row['dcfp_planner_share']:.1f} %",
+                    f"{100 * row['tuned_planner_share']:.1f} %",
+                ]
+            )
+        text += [_table(rows), ""]
+    return text if len(text) > 2 else []
+
+
 def write_markdown(path: Path, report: dict[str, object]) -> None:
     dcfp, tuned = report["dcfp"], report["tuned_cfp"]
     names = list(tuned)
@@ -287,6 +412,7 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
     text = [
         "# Tuning report",
         "",
+        *warnings_markdown(report.get("warnings", [])),
         "## Weights",
         "",
         _table(weights),
@@ -295,6 +421,8 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
         "",
         _table(cost_rows),
         "",
+        *change_interval_markdown(report.get("test_change")),
+        *shares_markdown(costs),
     ]
     deviations = report.get("deviations")
     if deviations:
@@ -505,6 +633,24 @@ def write_summary(
     return report, tuned
 
 
+def closed_loop_warnings(
+    data: TuningData,
+    splits: dict[str, list[PreparedSection]],
+    runs: dict[str, dict[str, list[ClosedLoopResult]]],
+    dcfp: DesiredCostFunctionParameters,
+) -> list[dict[str, str]]:
+    """report.json's ``warnings`` once the closed loops ran (``runs``: split -> planner ->
+    its closed loops of ``splits[split]``): the summary's checks and those on stage costs."""
+    costs = {
+        split: {
+            name: closed_loop_stage_costs(splits[split], runs[split][planner], dcfp)
+            for planner, name in zip(PLANNERS, _PLANNER_NAMES, strict=True)
+        }
+        for split in runs
+    }
+    return [w.as_json() for w in report_warnings(warning_facts(data, costs))]
+
+
 def write_outputs(
     out: Path, result: TuneResult, data: TuningData, plots: bool = True
 ) -> dict[str, object]:
@@ -526,6 +672,7 @@ def write_outputs(
         {split: dynamics_summary(drives[split]) if split in drives else None for split in splits}
     )
     report["driving_dynamics"] = dynamics
+    report["warnings"] = closed_loop_warnings(data, splits, runs, result.dcfp)
     if data.test:
         report["deviations"] = {
             planner: state_deviations(runs["test"][planner]) for planner in PLANNERS

@@ -11,8 +11,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from lat_planner.errors import ParameterError
@@ -30,7 +31,7 @@ from lat_tuner.cli.arguments import (
 )
 from lat_tuner.data import TuningData, check_test_fraction, load_tuning_data
 from lat_tuner.errors import TunerError
-from lat_tuner.report import add_ros_validation, write_outputs
+from lat_tuner.report import add_ros_validation, change_interval_text, write_outputs
 from lat_tuner.search import Generation
 from lat_tuner.search.checkpoint import FILE_NAME
 from lat_tuner.search.settings import SearchSettings
@@ -189,8 +190,18 @@ def print_table(report: dict[str, object]) -> None:
             f"{label:<6} {c['dcfp_planner']:>16.3f} {c['tuned_planner']:>17.3f} "
             f"{100 * c['relative_change']:>+8.2f}%"
         )
+    interval = change_interval_text(report.get("test_change"))
+    if interval is not None:
+        print(interval)
     tuned = report["tuned_cfp"]
     print("tuned CFP: " + ", ".join(f"{k}={v:.4g}" for k, v in tuned.items()))
+    print_warnings(report)
+
+
+def print_warnings(report: Mapping[str, Any]) -> None:
+    """report.json's ``warnings``, one line each on stderr (they qualify the table)."""
+    for warning in report.get("warnings", []):
+        print(f"warning: {warning['kind']}: {warning['message']}", file=sys.stderr)
 
 
 def validate(out: Path, report: dict[str, object], result: object, data: object) -> None:
