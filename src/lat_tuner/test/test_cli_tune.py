@@ -589,6 +589,23 @@ def test_test_fraction_0_tunes_one_section_without_a_test_set(
     assert "no test set (--test-fraction 0)" in capsys.readouterr().out
 
 
+def test_the_table_gives_the_test_change_with_its_interval_and_warnings_on_stderr(
+    prepared: Path, tmp_path: Path, quick_outputs: None, capsys: pytest.CaptureFixture
+) -> None:
+    assert tune_cli.main(_args(prepared, tmp_path / "o")) == 0
+    printed = capsys.readouterr()
+    report = _report(tmp_path / "o")
+    block = report["test_change"]
+    low, high = block["ci95"]
+    line = next(t for t in printed.out.splitlines() if t.startswith("test change"))
+    assert line.startswith(f"test change {100 * block['relative']:+.2f} % (95 % interval ")
+    assert f"{100 * low:+.2f} to {100 * high:+.2f} %" in line and "2 test sections" in line
+    # Two test sections of a given split: small_split, one line on stderr.
+    assert [w["kind"] for w in report["warnings"]] == ["small_split"]
+    (warned,) = [t for t in printed.err.splitlines() if t.startswith("warning: ")]
+    assert warned == f"warning: small_split: {report['warnings'][0]['message']}"
+
+
 def _one_line_exit(capsys: pytest.CaptureFixture, call: object) -> tuple[int, str]:
     with pytest.raises(SystemExit) as exit_info:
         call()  # type: ignore[operator]

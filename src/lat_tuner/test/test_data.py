@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from lat_sim.closed_loop.section import save_section
+from lat_sim.data.split import PAPER_TEST_FRACTION
 from lat_tuner.data import fingerprint, load_tuning_data
 from lat_tuner.errors import TunerError
 
@@ -65,6 +66,14 @@ def test_test_fraction_0_is_all_data_for_training(flat: Path) -> None:
     assert data.test == [] and data.split == "none (no test set)"
     half = load_tuning_data([flat], test_fraction=0.5)
     assert len(data.train) == len(half.train) + len(half.test)
+
+
+def test_the_data_records_the_test_share_asked_for(flat: Path, prepared: Path) -> None:
+    """What report.json's small_split warning compares the split's share to."""
+    assert load_tuning_data([flat]).test_fraction == PAPER_TEST_FRACTION
+    assert load_tuning_data([flat], test_fraction=0.5).test_fraction == 0.5
+    assert load_tuning_data([flat], test_fraction=0.0).test_fraction == 0.0
+    assert load_tuning_data([prepared]).test_fraction is None  # given: none was asked
 
 
 def test_a_test_fraction_for_a_given_split_is_refused(prepared: Path) -> None:
