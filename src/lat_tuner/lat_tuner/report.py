@@ -15,7 +15,7 @@ import platform
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
@@ -412,7 +412,7 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
     text = [
         "# Tuning report",
         "",
-        *warnings_markdown(report.get("warnings", [])),
+        *warnings_markdown(cast(list[dict[str, str]], report.get("warnings", []))),
         "## Weights",
         "",
         _table(weights),
@@ -421,8 +421,8 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
         "",
         _table(cost_rows),
         "",
-        *change_interval_markdown(report.get("test_change")),
-        *shares_markdown(costs),
+        *change_interval_markdown(cast(dict[str, Any] | None, report.get("test_change"))),
+        *shares_markdown(cast(dict[str, Any], costs)),
     ]
     deviations = report.get("deviations")
     if deviations:

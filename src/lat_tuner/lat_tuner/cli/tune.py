@@ -13,7 +13,7 @@ import os
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from lat_planner.errors import ParameterError
@@ -190,7 +190,7 @@ def print_table(report: dict[str, object]) -> None:
             f"{label:<6} {c['dcfp_planner']:>16.3f} {c['tuned_planner']:>17.3f} "
             f"{100 * c['relative_change']:>+8.2f}%"
         )
-    interval = change_interval_text(report.get("test_change"))
+    interval = change_interval_text(cast(dict[str, Any] | None, report.get("test_change")))
     if interval is not None:
         print(interval)
     tuned = report["tuned_cfp"]
