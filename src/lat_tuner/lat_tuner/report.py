@@ -42,6 +42,7 @@ from lat_sim.data.split import duration_s
 from lat_tuner.change_interval import paired_change_interval, relative_change
 from lat_tuner.data import TuningData, fingerprint
 from lat_tuner.report_warnings import (
+    SectionExtrapolation,
     SectionStageCosts,
     SplitFacts,
     WarningFacts,
@@ -129,15 +130,20 @@ def relative_test_change(
 
 
 def warning_facts(
-    data: TuningData, stage_costs: dict[str, dict[str, list[SectionStageCosts]]] | None = None
+    data: TuningData,
+    stage_costs: dict[str, dict[str, list[SectionStageCosts]]] | None = None,
+    extrapolation: Sequence[SectionExtrapolation] | None = None,
 ) -> WarningFacts:
     """The facts of :func:`lat_tuner.report_warnings.report_warnings` that a report has:
-    the split, and the closed loops' stage costs where they were run."""
+    the split, the closed loops' stage costs where they were run, and each section's
+    share of horizon points beyond the lane estimate's view where it is known."""
     train_s = sum(duration_s(s) for s in data.train)
     test_s = sum(duration_s(s) for s in data.test)
     share = test_s / (train_s + test_s) if train_s + test_s > 0 else 0.0
     return WarningFacts(
-        split=SplitFacts(len(data.test), share, data.test_fraction), stage_costs=stage_costs
+        split=SplitFacts(len(data.test), share, data.test_fraction),
+        stage_costs=stage_costs,
+        extrapolation=extrapolation,
     )
 
 

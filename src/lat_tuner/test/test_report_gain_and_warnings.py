@@ -17,9 +17,11 @@ from lat_tuner.report import (
     closed_loop_warnings,
     closed_loops,
     summarize,
+    warning_facts,
     write_markdown,
     write_outputs,
 )
+from lat_tuner.report_warnings import SectionExtrapolation, report_warnings
 from lat_tuner.search import DESettings
 from lat_tuner.search.problem import scaled_like
 from lat_tuner.tune import TuneResult, tune
@@ -154,3 +156,11 @@ def test_the_markdown_gives_warnings_shares_and_the_interval(
     warned = {**report, "warnings": [{"kind": "small_split", "message": "made up"}]}
     write_markdown(tmp_path / "warned.md", warned)
     assert "## Warnings\n\n- small_split: made up\n" in (tmp_path / "warned.md").read_text()
+
+
+def test_extrapolation_figures_given_to_the_report_facts_reach_the_warnings(tuned: tuple) -> None:
+    _, data = tuned
+    beyond = [SectionExtrapolation(s.name, 0.3, 31 * s.steps) for s in data.test]
+    assert [w.kind for w in report_warnings(warning_facts(data))] == []
+    facts = warning_facts(data, extrapolation=beyond)
+    assert [w.kind for w in report_warnings(facts)] == ["extrapolated"]
