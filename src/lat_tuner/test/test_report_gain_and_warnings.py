@@ -11,7 +11,7 @@ from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.data.synthetic import random_sections
 from lat_tuner.backends.base import InProcessBackend
 from lat_tuner.change_interval import paired_change_interval
-from lat_tuner.data import TuningData
+from lat_tuner.data import TuningData, load_tuning_data
 from lat_tuner.paper_sets import paper_dcfp
 from lat_tuner.report import (
     closed_loop_warnings,
@@ -164,3 +164,18 @@ def test_extrapolation_figures_given_to_the_report_facts_reach_the_warnings(tune
     assert [w.kind for w in report_warnings(warning_facts(data))] == []
     facts = warning_facts(data, extrapolation=beyond)
     assert [w.kind for w in report_warnings(facts)] == ["extrapolated"]
+
+
+@pytest.mark.slow
+def test_on_the_sample_bags_only_small_split_fires(tmp_path: Path) -> None:
+    """``make tune``'s data (the bags, split here with the paper's share, seed 1): one
+    test section, so small_split; J is spread over the rows, so no cost_concentrated."""
+    bags = Path(__file__).resolve().parents[3] / "bags"
+    data = load_tuning_data([bags], None, 1)
+    dcfp = paper_dcfp("A")
+    settings = DESettings(seed=1, popsize=2, maxiter=2, tol=0.0)
+    result = tune(data.train, dcfp, settings, InProcessBackend(data.train, dcfp))
+    report = write_outputs(tmp_path, result, data, plots=False)
+    assert [w["kind"] for w in report["warnings"]] == ["small_split"]
+    assert "1 section (fewer than 3)" in report["warnings"][0]["message"]
+    assert report["test_change"]["sections"] == 1 and report["test_change"]["ci95"] is None
