@@ -27,7 +27,9 @@ from numpy.typing import NDArray
 from scipy.stats import bootstrap
 
 CONFIDENCE = 0.95
-RESAMPLES = 9999  # scipy's default; the interval's ends move by < 1e-3 between seeds
+# scipy's default. Over 20 seeds the ends moved by up to 0.4 points for 10-30 made-up
+# sections, not at all for 4 (their few distinct resamples all occur): the seed is recorded.
+RESAMPLES = 9999
 METHOD = "percentile"
 MIN_SECTIONS = 2  # one section has no spread to resample
 
