@@ -589,7 +589,7 @@ def test_test_fraction_0_tunes_one_section_without_a_test_set(
     assert "no test set (--test-fraction 0)" in capsys.readouterr().out
 
 
-def test_the_table_gives_the_test_change_with_its_interval_and_warnings_on_stderr(
+def test_the_table_gives_the_test_change_with_its_interval_and_the_warnings(
     prepared: Path, tmp_path: Path, quick_outputs: None, capsys: pytest.CaptureFixture
 ) -> None:
     assert tune_cli.main(_args(prepared, tmp_path / "o")) == 0
@@ -600,9 +600,9 @@ def test_the_table_gives_the_test_change_with_its_interval_and_warnings_on_stder
     line = next(t for t in printed.out.splitlines() if t.startswith("test change"))
     assert line.startswith(f"test change {100 * block['relative']:+.2f} % (95 % interval ")
     assert f"{100 * low:+.2f} to {100 * high:+.2f} %" in line and "2 test sections" in line
-    # Two test sections of a given split: small_split, one line on stderr.
+    # Two test sections of a given split: small_split, one line under the table.
     assert [w["kind"] for w in report["warnings"]] == ["small_split"]
-    (warned,) = [t for t in printed.err.splitlines() if t.startswith("warning: ")]
+    (warned,) = [t for t in printed.out.splitlines() if t.startswith("warning: ")]
     assert warned == f"warning: small_split: {report['warnings'][0]['message']}"
 
 

@@ -199,9 +199,11 @@ def print_table(report: dict[str, object]) -> None:
 
 
 def print_warnings(report: Mapping[str, Any]) -> None:
-    """report.json's ``warnings``, one line each on stderr (they qualify the table)."""
+    """report.json's ``warnings``, one line each under the table they qualify (stdout:
+    stderr is for the one-line error of a failure, and ``--quiet`` silences only the
+    progress bar)."""
     for warning in report.get("warnings", []):
-        print(f"warning: {warning['kind']}: {warning['message']}", file=sys.stderr)
+        print(f"warning: {warning['kind']}: {warning['message']}")
 
 
 def validate(out: Path, report: dict[str, object], result: object, data: object) -> None:
