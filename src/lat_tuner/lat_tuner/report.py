@@ -104,7 +104,8 @@ def state_deviations(results: Sequence[ClosedLoopResult]) -> dict[str, dict[str,
 
 def section_shares(before: Evaluation, after: Evaluation) -> list[dict[str, object]]:
     """Each section's J and its share of the split's J, for the DCFP planner (``before``)
-    and the tuned planner (``after``): report.json's ``costs.<split>.sections``."""
+    and the tuned planner (``after``), and the section's own relative change:
+    report.json's ``costs.<split>.sections``."""
     return [
         {
             "name": a.name,
@@ -113,6 +114,7 @@ def section_shares(before: Evaluation, after: Evaluation) -> list[dict[str, obje
             "tuned_planner": b.cost,
             "dcfp_planner_share": a.cost / before.total_cost if before.total_cost else math.nan,
             "tuned_planner_share": b.cost / after.total_cost if after.total_cost else math.nan,
+            "relative_change": relative_change(a.cost, b.cost),
         }
         for a, b in zip(before.sections, after.sections, strict=True)
     ]
@@ -378,7 +380,15 @@ def shares_markdown(costs: Mapping[str, Any]) -> list[str]:
         block = costs.get(split)
         if not block or "sections" not in block:
             continue
-        rows = [[f"{split} section", "rows", "J share, DCFP planner", "J share, tuned planner"]]
+        rows = [
+            [
+                f"{split} section",
+                "rows",
+                "J share, DCFP planner",
+                "J share, tuned planner",
+                "change of its J",
+            ]
+        ]
         for row in block["sections"]:
             rows.append(
                 [
@@ -386,6 +396,7 @@ def shares_markdown(costs: Mapping[str, Any]) -> list[str]:
                     str(row["steps"]),
                     f"{100 * row['dcfp_planner_share']:.1f} %",
                     f"{100 * row['tuned_planner_share']:.1f} %",
+                    f"{100 * row['relative_change']:+.2f} %",
                 ]
             )
         text += [_table(rows), ""]

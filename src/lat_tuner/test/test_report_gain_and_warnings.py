@@ -83,6 +83,9 @@ def test_each_sections_share_of_j_for_both_planners(tuned: tuple) -> None:
         before, after = _section_costs(sections, result)
         assert [r["dcfp_planner"] for r in rows] == before
         assert [r["tuned_planner"] for r in rows] == after
+        assert [r["relative_change"] for r in rows] == pytest.approx(
+            [b / a - 1 for a, b in zip(before, after, strict=True)], rel=1e-12
+        )
         for planner, own in (("dcfp_planner", before), ("tuned_planner", after)):
             shares = [r[f"{planner}_share"] for r in rows]
             assert shares == pytest.approx([j / sum(own) for j in own], rel=1e-12)
@@ -149,9 +152,9 @@ def test_the_markdown_gives_warnings_shares_and_the_interval(
     for split in ("train", "test"):
         for row in report["costs"][split]["sections"]:
             assert (
-                f"| {row['name']} | {row['steps']} | {100 * row['dcfp_planner_share']:.1f} %"
-                in shares
-            )
+                f"| {row['name']} | {row['steps']} | {100 * row['dcfp_planner_share']:.1f} % | "
+                f"{100 * row['tuned_planner_share']:.1f} % | {100 * row['relative_change']:+.2f} % |"
+            ) in shares
     assert "## Warnings" not in text
     warned = {**report, "warnings": [{"kind": "small_split", "message": "made up"}]}
     write_markdown(tmp_path / "warned.md", warned)
