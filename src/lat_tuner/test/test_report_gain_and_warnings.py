@@ -151,10 +151,14 @@ def test_the_markdown_gives_warnings_shares_and_the_interval(
     shares = text[text.index("## Where J comes from") : text.index("## Driving dynamics")]
     for split in ("train", "test"):
         for row in report["costs"][split]["sections"]:
-            assert (
-                f"| {row['name']} | {row['steps']} | {100 * row['dcfp_planner_share']:.1f} % | "
-                f"{100 * row['tuned_planner_share']:.1f} % | {100 * row['relative_change']:+.2f} % |"
-            ) in shares
+            cells = (
+                row["name"],
+                row["steps"],
+                f"{100 * row['dcfp_planner_share']:.1f} %",
+                f"{100 * row['tuned_planner_share']:.1f} %",
+                f"{100 * row['relative_change']:+.2f} %",
+            )
+            assert "| " + " | ".join(map(str, cells)) + " |" in shares
     assert "## Warnings" not in text
     warned = {**report, "warnings": [{"kind": "small_split", "message": "made up"}]}
     write_markdown(tmp_path / "warned.md", warned)
