@@ -161,7 +161,7 @@ def cost_concentrated(facts: WarningFacts) -> list[ReportWarning]:
                     f"{split} J of the {planner}: {found.rows_holding_half} of {found.rows} "
                     f"rows ({100 * found.rows_holding_half / found.rows:.2g} %, limit "
                     f"{100 * CONCENTRATED_ROW_SHARE:g} %) hold more than half of it, "
-                    f"{100 * found.section_share_of_those:.0f} % of theirs in section "
+                    f"{100 * found.section_share_of_those:.0f} % of that in section "
                     f"{found.section} at t = {found.t_from_s:.1f}-{found.t_to_s:.1f} s: "
                     "the tuning optimises those rows",
                 )
