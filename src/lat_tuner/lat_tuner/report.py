@@ -5,6 +5,11 @@ drives against the desired (true-centre) drive, of the DCFP planner and the tune
 planner on train and test (:mod:`lat_sim.closed_loop.driving_dynamics`, from the
 reference closed loop :func:`~lat_sim.closed_loop.simulation.simulate_section`),
 and plots them over time for the longest test section (train if there is none).
+
+How far to trust the result: ``test_change`` (the relative test change with a
+paired-bootstrap 95 % interval over test sections, :mod:`lat_tuner.change_interval`),
+each section's share of J (``costs.<split>.sections``) and ``warnings``
+(:mod:`lat_tuner.report_warnings`; the closed loops' stage costs feed cost_concentrated).
 """
 
 from __future__ import annotations
@@ -133,7 +138,7 @@ def relative_test_change(
 
 def warning_facts(
     data: TuningData,
-    stage_costs: dict[str, dict[str, list[SectionStageCosts]]] | None = None,
+    section_stage_costs: dict[str, dict[str, list[SectionStageCosts]]] | None = None,
     extrapolation: Sequence[SectionExtrapolation] | None = None,
 ) -> WarningFacts:
     """The facts of :func:`lat_tuner.report_warnings.report_warnings` that a report has:
@@ -144,7 +149,7 @@ def warning_facts(
     share = test_s / (train_s + test_s) if train_s + test_s > 0 else 0.0
     return WarningFacts(
         split=SplitFacts(len(data.test), share, data.test_fraction),
-        stage_costs=stage_costs,
+        stage_costs=section_stage_costs,
         extrapolation=extrapolation,
     )
 
