@@ -63,7 +63,7 @@ def box_tolerance(lo: float, hi: float) -> float:
 
 
 @njit(cache=True)
-def riccati_gains(  # type: ignore[no-untyped-def]
+def riccati_gains(
     v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
 ):
     """Backward Riccati recursion of one planning step (eq. 3 as LQ tracking), whole:
@@ -75,7 +75,7 @@ def riccati_gains(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def riccati_gains_from(  # type: ignore[no-untyped-def]
+def riccati_gains_from(
     top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
 ):
     """Backward Riccati recursion of one planning step (eq. 3 as LQ tracking), from
@@ -221,7 +221,7 @@ def riccati_gains_from(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, grad_scale):  # type: ignore[no-untyped-def]
+def roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, grad_scale):
     """Planned inputs from ``x0`` with the gains of :func:`_riccati`, and the
     input gradients ``(1/2 beta^-tau) dJ_hat/du_tau`` with their rounding scale."""
     n = v_row.shape[0]
@@ -248,7 +248,7 @@ def roll_out(v_row, ref_row, ts, r, beta, gains, x0, u, grad, grad_scale):  # ty
 
 
 @njit(cache=True)
-def solve_with_set(  # type: ignore[no-untyped-def]
+def solve_with_set(
     top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains, x0, u, grad,
     scale,
 ):  # fmt: skip
@@ -260,7 +260,7 @@ def solve_with_set(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def solve_box(  # type: ignore[no-untyped-def]
+def solve_box(
     v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work
 ):
     """Exact box-constrained plan (eq. 3 with bounds) by a primal active-set method.
@@ -348,7 +348,7 @@ def dual_pass_limit(n: int) -> int:
 
 
 @njit(cache=True)
-def solve_box_dual(  # type: ignore[no-untyped-def]
+def solve_box_dual(
     v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work,
     stored,
 ):  # fmt: skip
@@ -466,7 +466,7 @@ def solve_box_dual(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def plan_bounded(  # type: ignore[no-untyped-def]
+def plan_bounded(
     v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed, u_fixed, gains, work
 ):
     """Exact box-constrained plan (eq. 3) from a guessed active set ``fixed``.
@@ -489,7 +489,7 @@ def plan_bounded(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def plan_bounded_from(  # type: ignore[no-untyped-def]
+def plan_bounded_from(
     first_round, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, lo, hi, x0, u, fixed,
     u_fixed, gains, work,
 ):  # fmt: skip
@@ -600,7 +600,7 @@ def solve_plan(
 
 
 @njit(cache=True)
-def _roll_states(v_row, ref_row, ts, x0, u, out):  # type: ignore[no-untyped-def]
+def _roll_states(v_row, ref_row, ts, x0, u, out):
     x0_, x1, x2, x3 = x0[0], x0[1], x0[2], x0[3]
     out[0, 0], out[0, 1], out[0, 2], out[0, 3] = x0_, x1, x2, x3
     for tau in range(v_row.shape[0]):

@@ -21,7 +21,7 @@ own cells, so the result does not depend on the threads' schedule.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 39ce55773290826f
+# numba cache key: 6e1e52d1c28fb373
 
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ _SIM_ROWS = 8
 
 
 @njit(cache=True, error_model="numpy")
-def _retire(sim, j):  # type: ignore[no-untyped-def]
+def _retire(sim, j):
     """Lane j leaves the block: zero state, so the rest computes with ordinary numbers."""
     L = BLOCK
     sim[_ALIVE * L + j] = 0.0
@@ -66,7 +66,7 @@ def _retire(sim, j):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def simulate_block(  # type: ignore[no-untyped-def]
+def simulate_block(
     buf, taus, rows, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim,
     ref_true, costs, status, counts,
 ):  # fmt: skip
@@ -190,7 +190,7 @@ def simulate_block(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def population_kernel_blocks(  # type: ignore[no-untyped-def]
+def population_kernel_blocks(
     cfps, dq, item_section, item_block, offsets, x_init, ts, lo, hi, v_plan, ref_plan,
     delta_d, v_sim, ref_true, costs, status, counts,
 ):  # fmt: skip

@@ -12,7 +12,7 @@ runs this one.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 6ce7bbb40d691484
+# numba cache key: e99c701d4e858563
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ NOT_FINITE = 2  # the closed loop diverged: cost is +inf
 
 
 @njit(cache=True)
-def simulate_pair(  # type: ignore[no-untyped-def]
+def simulate_pair(
     cfp, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true, counts,
     breakpoints, log_weights,
 ):  # fmt: skip
@@ -144,7 +144,7 @@ def simulate_pair(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, parallel=True)
-def population_kernel_pairs(  # type: ignore[no-untyped-def]
+def population_kernel_pairs(
     cfps, dq, order, offsets, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true,
     costs, status, counts, breakpoints, log_weights,
 ):  # fmt: skip

@@ -41,9 +41,11 @@ rounds, then the dual method), exactly as the scalar kernel.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 6ce7bbb40d691484
+# numba cache key: e99c701d4e858563
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from lat_planner.structured_qp import (
@@ -80,7 +82,7 @@ K0, K1, K2, K3, F, PB0, PB1, PB2, PB3, BS = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
 FIX, UFIX, U, GRAD, SCALE = 10, 11, 12, 13, 14
 TAU_ROWS = 15
 
-_KERNEL = {"cache": True, "error_model": "numpy"}
+_KERNEL: dict[str, Any] = {"cache": True, "error_model": "numpy"}
 
 
 @njit(**_KERNEL)
@@ -109,7 +111,7 @@ def lane_buffers(
 
 
 @njit(**_KERNEL)
-def bounded_scratch(horizon_steps: int):  # type: ignore[no-untyped-def]
+def bounded_scratch(horizon_steps: int):
     """Work arrays of :func:`plan_bounded_block`: per-lane flags, and one lane's plan,
     working set, gains and state for the scalar rounds (and the empty ``wq`` that
     tells them the weights are constant)."""
@@ -127,7 +129,7 @@ def bounded_scratch(horizon_steps: int):  # type: ignore[no-untyped-def]
 
 
 @njit(**_KERNEL)
-def set_weights(buf, cfps):  # type: ignore[no-untyped-def]
+def set_weights(buf, cfps):
     """Lanes 0..len(cfps)-1 get the CFP rows ``(w_d, w_theta, w_kappa, w_kappa_dot,
     w_kappa_ddot, beta)``; the lanes after them repeat the last row (a valid
     candidate whose results the caller ignores, so padding never makes NaN)."""
@@ -139,7 +141,7 @@ def set_weights(buf, cfps):  # type: ignore[no-untyped-def]
 
 
 @njit(**_KERNEL)
-def _terminal_value(ref_row, n, buf):  # type: ignore[no-untyped-def]
+def _terminal_value(ref_row, n, buf):
     """P_N, s_N: ||x - x_des_N||^2_W with x_des = [0, theta, kappa, kappa_dot] (eq. 4)."""
     L = BLOCK
     rn0 = ref_row[n, 0]
@@ -163,7 +165,7 @@ def _terminal_value(ref_row, n, buf):  # type: ignore[no-untyped-def]
 
 
 @njit(**_KERNEL)
-def first_input_block(v_row, ref_row, ts, buf):  # type: ignore[no-untyped-def]
+def first_input_block(v_row, ref_row, ts, buf):
     """Unbounded plans of all lanes (eq. 3 without bounds): writes u*_0 = f_0 - K_0 x
     into row ``U_FIRST``, from the initial states in rows ``X0..X3``.
 
@@ -199,7 +201,7 @@ def first_input_block(v_row, ref_row, ts, buf):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _store_value(  # type: ignore[no-untyped-def]
+def _store_value(
     buf, j, a01, a02, a03, a12, a13, a23, r0, r1, r2,
     t00, t01, t02, t03, t11, t12, t13, t22, t23, t33, e0, e1, e2, e3,
 ):  # fmt: skip
@@ -235,7 +237,7 @@ def _store_value(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _lane_step(  # type: ignore[no-untyped-def]
+def _lane_step(
     buf, j, a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, dz, r0, r1, r2, bound, uf
 ):  # fmt: skip
     """One step tau of ``structured_qp.riccati_gains_from`` for lane j, operation for
@@ -295,7 +297,7 @@ def _lane_step(  # type: ignore[no-untyped-def]
 
 
 @njit(**_KERNEL)
-def riccati_gains_block(v_row, ref_row, ts, buf, taus, rows):  # type: ignore[no-untyped-def]
+def riccati_gains_block(v_row, ref_row, ts, buf, taus, rows):
     """``structured_qp.riccati_gains`` for every lane, with each lane's working set
     (row ``FIX``, bound values ``UFIX``): gains of every tau into the tau rows."""
     L = BLOCK
@@ -326,7 +328,7 @@ def riccati_gains_block(v_row, ref_row, ts, buf, taus, rows):  # type: ignore[no
 
 
 @njit(**_KERNEL)
-def roll_out_block(v_row, ref_row, ts, buf, taus, rows):  # type: ignore[no-untyped-def]
+def roll_out_block(v_row, ref_row, ts, buf, taus, rows):
     """``structured_qp.roll_out`` for every lane: plans (row ``U``), input gradients
     ``(1/2 beta^-tau) dJ_hat/du_tau`` (``GRAD``) and their rounding scale (``SCALE``)
     from the initial states in ``X0..X3`` with the gains of :func:`riccati_gains_block`.
@@ -376,7 +378,7 @@ def roll_out_block(v_row, ref_row, ts, buf, taus, rows):  # type: ignore[no-unty
 
 
 @njit(**_KERNEL)
-def _update_working_sets(taus, rows, n, lo, hi, tol, last, pending, changed):  # type: ignore[no-untyped-def]
+def _update_working_sets(taus, rows, n, lo, hi, tol, last, pending, changed):
     """One primal-dual round's set update of each pending lane (as ``plan_bounded``):
     free inputs outside the box join the set, bound inputs with a wrong-signed
     multiplier leave it; ``changed[j]`` says whether lane j's set changed. On the
@@ -407,7 +409,7 @@ def _update_working_sets(taus, rows, n, lo, hi, tol, last, pending, changed):  #
 
 
 @njit(**_KERNEL)
-def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, passes, scratch):  # type: ignore[no-untyped-def]
+def plan_bounded_block(v_row, ref_row, ts, lo, hi, buf, taus, rows, pending, passes, scratch):
     """Exact box-constrained plans (eq. 3) of the lanes with ``pending[j]`` nonzero,
     each from its guessed working set (row ``FIX``), as ``structured_qp.plan_bounded``.
 
