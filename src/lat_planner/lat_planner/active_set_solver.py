@@ -22,7 +22,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from numpy.typing import NDArray
 
 from lat_planner.qp import CondensedQP
 from lat_planner.qp_solver import SOLVED, OsqpSolver, QPSolution, polish_active_set
@@ -40,7 +39,7 @@ class ActiveSetSolver:
         if not (np.all(np.isfinite(qp.root)) and np.all(np.isfinite(qp.target))):
             return QPSolution(np.full(n, np.nan), "non-finite QP data", 0, 0.0, "not run")
         if np.any(np.isfinite(qp.lower)) or np.any(np.isfinite(qp.upper)):
-            guess: NDArray[np.float64] = np.linalg.lstsq(qp.root, qp.target, rcond=None)[0]
+            guess = np.asarray(np.linalg.lstsq(qp.root, qp.target, rcond=None)[0], dtype=np.float64)
         else:
             guess = np.zeros(n)  # no bound can be active: the guess does not matter
         try:
@@ -50,4 +49,3 @@ class ActiveSetSolver:
         if exact is None:
             return self.fallback.solve(qp)
         return QPSolution(exact, SOLVED, 0, time.perf_counter() - start, "active set")
-

@@ -75,14 +75,16 @@ def plan_step_structured(
     if isinstance(cfp, SpeedScheduledCFP):
         speeds = problem.speeds_mps
         state_weights = cfp.state_weights_at(np.append(speeds, speeds[-1]))
+        # The state weights of each step come in state_weights; these only scale them.
+        weights = (1.0, 1.0, 1.0, 1.0, cfp.w_curvature_accel)
+    else:
+        weights = cfp.weight_tuple()
     inputs, passes = solve_plan(
         problem.speeds_mps,
         problem.reference,
         problem.initial_state,
         problem.sample_time_s,
-        (1.0, 1.0, 1.0, 1.0, cfp.w_curvature_accel)
-        if state_weights is not None
-        else cfp.as_tuple()[:5],
+        weights,
         cfp.decay,
         problem.u_min,
         problem.u_max,

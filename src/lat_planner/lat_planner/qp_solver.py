@@ -208,5 +208,5 @@ class DenseUnconstrainedSolver:
 
     def solve(self, qp: CondensedQP) -> QPSolution:
         start = time.perf_counter()
-        inputs: NDArray[np.float64] = np.linalg.solve(qp.hessian, -qp.gradient)
+        inputs = np.asarray(np.linalg.solve(qp.hessian, -qp.gradient), dtype=np.float64)
         return QPSolution(inputs, SOLVED, 0, time.perf_counter() - start)

@@ -73,6 +73,17 @@ class CostFunctionParameters:
     def as_tuple(self) -> tuple[float, ...]:
         return astuple(self)
 
+    def weight_tuple(self) -> tuple[float, float, float, float, float]:
+        """The five weights of eq. 5-6 in :data:`WEIGHT_NAMES` order (``as_tuple()[:5]``,
+        typed with its length)."""
+        return (
+            self.w_lateral_offset,
+            self.w_heading,
+            self.w_curvature,
+            self.w_curvature_rate,
+            self.w_curvature_accel,
+        )
+
     def state_weights(self) -> NDArray[np.float64]:
         """diag(Q_0): weights of ``[d, theta, kappa, kappa_dot]``."""
         return np.array(

@@ -53,25 +53,25 @@ def load_tuning_data(
     share ``test_fraction`` of the duration (default: the paper's 132/927),
     the assignment drawn with ``seed``.
     """
-    paths = [Path(p) for p in paths]
+    given = [Path(p) for p in paths]
     if test_fraction is not None:
         check_test_fraction(test_fraction)
     try:
-        if len(paths) == 1 and (paths[0] / "train").is_dir() and (paths[0] / "test").is_dir():
+        if len(given) == 1 and (given[0] / "train").is_dir() and (given[0] / "test").is_dir():
             if test_fraction is not None:
                 raise TunerError(
-                    f"{paths[0]} is already split into train/ and test/: a test fraction "
+                    f"{given[0]} is already split into train/ and test/: a test fraction "
                     "applies only to data split here"
                 )
             return TuningData(
-                load_sections(paths[0] / "train"),
-                load_sections(paths[0] / "test"),
-                str(paths[0]),
+                load_sections(given[0] / "train"),
+                load_sections(given[0] / "test"),
+                str(given[0]),
                 "given",
             )
         bags: list[Path] = []
         prepared: list[Path] = []
-        for path in paths:
+        for path in given:
             if not path.exists():
                 raise TunerError(f"{path}: no such file or directory")
             if _is_bag(path):
@@ -91,11 +91,11 @@ def load_tuning_data(
             )
         fraction = PAPER_TEST_FRACTION if test_fraction is None else test_fraction
         if fraction == 0.0:  # no test set: a single section can be tuned too
-            return TuningData(sections, [], ", ".join(map(str, paths)), "none (no test set)")
+            return TuningData(sections, [], ", ".join(map(str, given)), "none (no test set)")
         split = split_sections(sections, fraction, seed)
     except SimError as err:
         raise TunerError(str(err)) from err
-    return TuningData(split.train, split.test, ", ".join(map(str, paths)), "made")
+    return TuningData(split.train, split.test, ", ".join(map(str, given)), "made")
 
 
 def raw_bags(paths: Sequence[str | Path]) -> list[Path]:

@@ -89,7 +89,7 @@ def load_all_sections(paths: Sequence[str | Path]) -> list[PreparedSection]:
 
 def closed_loop(section: PreparedSection, cfp: CostFunctionParameters) -> ClosedLoopResult:
     """The closed loop of one section (eq. 10) with the structured planner at every step."""
-    weights = cfp.as_tuple()[:5]
+    weights = cfp.weight_tuple()
 
     def first_input(k: int, state: NDArray[np.float64]) -> float:
         inputs, passes = solve_plan(

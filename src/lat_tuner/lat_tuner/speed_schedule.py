@@ -88,9 +88,17 @@ def schedule_from_variables(
 ) -> SpeedScheduledCFP:
     k = len(breakpoints)
     row = schedule_rows(variables, k)[0]
-    weights = (tuple(map(float, row[i * k : (i + 1) * k])) for i in range(4))
+    w_d, w_theta, w_kappa, w_kappa_dot = (
+        tuple(map(float, row[i * k : (i + 1) * k])) for i in range(4)
+    )
     return SpeedScheduledCFP(
-        tuple(breakpoints), *weights, w_curvature_accel=1.0, decay=float(row[4 * k + 1])
+        tuple(breakpoints),
+        w_d,
+        w_theta,
+        w_kappa,
+        w_kappa_dot,
+        w_curvature_accel=1.0,
+        decay=float(row[4 * k + 1]),
     )
 
 

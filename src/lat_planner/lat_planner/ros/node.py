@@ -38,6 +38,7 @@ import sys
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import fields
+from functools import partial
 from typing import Any, NoReturn
 
 import rclpy
@@ -180,9 +181,10 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        defaults = PlannerParameters().as_dict()
-        for name in ("u_min", "u_max"):
-            defaults[name] = ros_bound_value(defaults[name])
+        default_parameters = PlannerParameters()
+        defaults = default_parameters.as_dict()
+        defaults["u_min"] = ros_bound_value(default_parameters.u_min)
+        defaults["u_max"] = ros_bound_value(default_parameters.u_max)
         for f in fields(PlannerParameters):
             self.declare_parameter(f.name, defaults[f.name], _descriptor(f.name))
         self.declare_parameter(
@@ -256,7 +258,7 @@ class PlannerNode(Node):
             self.create_subscription(
                 msg_type,
                 topic,
-                lambda data, t=topic, n=type_name: self._on_raw(t, n, data),
+                partial(self._on_raw, topic, type_name),
                 QOS,
                 raw=True,
             )
@@ -518,7 +520,8 @@ def _parse_non_ros_args(argv: Sequence[str]) -> str:
         "e.g. --ros-args --params-file planner.yaml -p decay:=0.9 -r __ns:=/car1",
     )
     parser.add_argument("--executor", choices=EXECUTORS, default="single_threaded")
-    return parser.parse_args(argv).executor
+    executor: str = parser.parse_args(argv).executor
+    return executor
 
 
 def _spin(executor: Any, node: Node, executor_name: str) -> None:

@@ -264,7 +264,8 @@ def _trajectory_points(
         msg.points = [
             JointTrajectoryPoint(time_from_start=_duration(tau * step_ns)) for tau in range(count)
         ]
-    return msg.points
+    points_now: list[JointTrajectoryPoint] = msg.points  # typed: the messages are untyped
+    return points_now
 
 
 def encode_longitudinal_plan(
@@ -289,7 +290,8 @@ def encode_longitudinal_plan(
 def _path_poses(path: Path, count: int) -> list[PoseStamped]:
     if len(path.poses) != count:
         path.poses = [PoseStamped() for _ in range(count)]
-    return path.poses
+    poses: list[PoseStamped] = path.poses  # typed: the messages are untyped
+    return poses
 
 
 def encode_path(
@@ -550,7 +552,7 @@ class CdrWriter:
         key: str = "path",
     ) -> bytes:
         """:func:`encode_path`, serialized (``key`` names a message kept of its own)."""
-        msg = self._paths.get(key)
+        msg: Any = self._paths.get(key)  # a rosbags nav_msgs/msg/Path
         count = points_xy.shape[0]
         if msg is None or len(msg.poses) != count:
             header = _cdr_header(frame_id)  # the path's and every pose's: the same values

@@ -32,6 +32,14 @@ from lat_sim.closed_loop.fast_evaluator import FastEvaluator
 SET_A = DesiredCostFunctionParameters(14.9, 3.38e4, 1.61e6, 2.34e5, 8.46e3)
 
 
+def numba_thread_count() -> int:
+    """The size of numba's thread pool (``NUMBA_NUM_THREADS``, read when it is asked)."""
+    # numba.config sets its values from the environment at import (globals().update),
+    # which mypy cannot see.
+    threads: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # see above
+    return threads
+
+
 def cpu_model() -> str:
     try:
         with open("/proc/cpuinfo") as cpuinfo:
@@ -59,7 +67,7 @@ def median_rates(
     """Median steps/s of each ``(kernel, threads)`` run, the runs alternating in each
     repeat so that a change of the machine's load hits them alike."""
     steps = cfps.shape[0] * evaluator.total_steps
-    threads = numba.config.NUMBA_NUM_THREADS
+    threads = numba_thread_count()
     seconds: dict[tuple[str, int], list[float]] = {run: [] for run in runs}
     try:
         for _ in range(repeats):
@@ -74,7 +82,7 @@ def median_rates(
 
 
 def machine_description() -> str:
-    threads = numba.config.NUMBA_NUM_THREADS
+    threads = numba_thread_count()
     return (
         f"{cpu_model()}, {os.cpu_count()} cores, numba {numba.__version__} with "
         f"{threads} threads, Python {platform.python_version()}"
@@ -89,7 +97,7 @@ def evaluator_figures(
 ) -> list[tuple[str, float, str]]:
     """Reference, fast (1 core, all cores) and pair-kernel steps/s, bounds off and on,
     one process."""
-    threads = numba.config.NUMBA_NUM_THREADS
+    threads = numba_thread_count()
     rows: list[tuple[str, float, str]] = []
     cfps = population(population_size)
     for label, bound in (("", np.inf), ("_bounded", BOUNDED_U)):

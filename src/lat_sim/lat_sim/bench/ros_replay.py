@@ -36,6 +36,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -420,10 +421,14 @@ def _floor_messages(horizon: int = 30) -> dict[str, tuple[Any, bytes, Any]]:
     """Each topic's message as rclpy object, its bytes (rosbags) and the rosbags message."""
     import numpy as np
     from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import AccelWithCovarianceStamped
     from lat_planner.frenet_state import Acceleration, VehicleMotion
     from lat_planner.ros import topics
     from lat_planner.ros.runtime import CDR_TYPESTORE
+    from nav_msgs.msg import Odometry
+    from nav_msgs.msg import Path as PathMessage
     from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
 
     rng = np.random.default_rng(0)
     stamp = 1_533_214_408_547_498_000
@@ -447,11 +452,11 @@ def _floor_messages(horizon: int = 30) -> dict[str, tuple[Any, bytes, Any]]:
         "/diagnostics": writer.diagnostics(stamp, 0, "/lat_planner", "solved", values),
     }
     types = {
-        "lane_model": topics.Path,
-        "accel": topics.AccelWithCovarianceStamped,
-        "odom": topics.Odometry,
-        "longitudinal_plan": topics.JointTrajectory,
-        "trajectory": topics.JointTrajectory,
+        "lane_model": PathMessage,
+        "accel": AccelWithCovarianceStamped,
+        "odom": Odometry,
+        "longitudinal_plan": JointTrajectory,
+        "trajectory": JointTrajectory,
         "/diagnostics": DiagnosticArray,
     }
     return {
@@ -494,7 +499,7 @@ class _FloorSide:
             self.node.create_subscription(
                 type(typed),
                 topic,
-                lambda msg, n=name: self._receive(n, msg),
+                partial(self._receive, name),
                 qos,
                 raw=mode != "typed",
             )

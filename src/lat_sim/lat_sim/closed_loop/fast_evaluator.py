@@ -330,7 +330,10 @@ def _check_schedules(
     return [
         SpeedScheduledCFP(
             breakpoints,
-            *(tuple(row[i * k : (i + 1) * k]) for i in range(4)),
+            tuple(row[:k]),
+            tuple(row[k : 2 * k]),
+            tuple(row[2 * k : 3 * k]),
+            tuple(row[3 * k : 4 * k]),
             w_curvature_accel=float(row[4 * k]),
             decay=float(row[4 * k + 1]),
         )

@@ -368,7 +368,8 @@ def save_section(section: PreparedSection, path: str | Path) -> Path:
     leaves a partial section. Raises OutputFolderError (an OSError) if it cannot be written.
     """
     arrays = section.arrays()
-    return atomic_write(path, lambda stream: np.savez(stream, **arrays))
+    # allow_pickle: numpy's default, named so that mypy does not match an array to it.
+    return atomic_write(path, lambda stream: np.savez(stream, allow_pickle=True, **arrays))
 
 
 def section_paths(path: str | Path) -> list[Path]:

@@ -154,7 +154,8 @@ class _OdometryDecoder(_Decoder):
         # while the car stands, and prepare splits sections there.
         _, stamps, order = self.order()
         rows = np.frombuffer(self.rows, dtype=np.float64).reshape(-1, 5)[order]
-        return OdometryTrack(stamps, *rows.T, frame_id=self.topics.frame)
+        x, y, yaw, speed, yaw_rate = rows.T
+        return OdometryTrack(stamps, x, y, yaw, speed, yaw_rate, frame_id=self.topics.frame)
 
 
 class _LaneDecoder(_Decoder):

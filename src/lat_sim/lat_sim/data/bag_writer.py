@@ -14,7 +14,7 @@ from __future__ import annotations
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from lat_planner.stamps_and_frames import split_ns, yaw_quaternion
@@ -49,7 +49,7 @@ __all__ = ["STORAGES", "write_raw_bag"]
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 # The rosbag2 metadata version that ROS 2 Jazzy writes.
-_ROSBAG2_VERSION = 9
+_ROSBAG2_VERSION: Final = 9
 # Message kinds in the write order: odometry before a lane model of the same stamp.
 _ODOMETRY, _LANE = 0, 1
 

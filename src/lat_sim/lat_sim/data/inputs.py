@@ -20,11 +20,11 @@ def load_drive_sections(paths: Sequence[str | Path]) -> list[PreparedSection]:
     Bags that share a name get sections named after their parent folders too, as
     ``lat_sim prepare`` names them (:func:`~lat_sim.data.prepare.section_names`).
     """
-    paths = [Path(path) for path in paths]
-    bags = [path for path in paths if not _is_prepared(path)]
+    given = [Path(path) for path in paths]
+    bags = [path for path in given if not _is_prepared(path)]
     stems = dict(zip(bags, section_names(bags), strict=True))
     sections: list[PreparedSection] = []
-    for path in paths:
+    for path in given:
         if path in stems:
             sections += prepare_drive(read_raw_bag(path), stems[path]).sections
         else:

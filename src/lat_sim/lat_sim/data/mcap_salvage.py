@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import struct
 from contextlib import suppress
+from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
-from typing import BinaryIO, NamedTuple, Protocol
+from typing import BinaryIO, Protocol
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import InvalidMagic, McapError
@@ -45,7 +46,8 @@ class RecordSink(Protocol):
         """A complete message: topic, log time (bag time, ns) and serialised data."""
 
 
-class Salvage(NamedTuple):
+@dataclass(frozen=True)
+class Salvage:
     """What a scan of an MCAP file found.
 
     Attributes:

@@ -226,8 +226,8 @@ def centre_in_frame(centre: CentreLine, s0: float, length_m: float) -> CentreInF
     local = CentreLine(centre.s_m[near], centre.xy_m[near], centre.heading_rad[near])
     s = np.unique(np.concatenate(([lo, s0], centre.s_m[first:last], [hi])))
     xy, heading = local.at(s)
-    origin, yaw = local.at(np.array([s0]))
-    origin, yaw = origin[0], float(yaw[0])
+    origins, yaws = local.at(np.array([s0]))
+    origin, yaw = origins[0], float(yaws[0])
     tangent = np.array([np.cos(yaw), np.sin(yaw)])
     normal = np.array([-np.sin(yaw), np.cos(yaw)])
     rel = xy - origin

@@ -160,10 +160,13 @@ def split_sections(
         if candidate.tobytes() in tried:
             continue
         tried.add(candidate.tobytes())
-        train = np.vstack([x for x, t in zip(states, candidate, strict=True) if not t])
-        test = np.vstack([x for x, t in zip(states, candidate, strict=True) if t])
+        train_states = np.vstack([x for x, t in zip(states, candidate, strict=True) if not t])
+        test_states = np.vstack([x for x, t in zip(states, candidate, strict=True) if t])
         # The asymptotic p-value is enough to rank; only the statistic counts.
-        key = (excess, max(stat.ks_statistic for stat in _compare(train, test, "asymp")))
+        key = (
+            excess,
+            max(stat.ks_statistic for stat in _compare(train_states, test_states, "asymp")),
+        )
         if best_key is None or key < best_key:
             best_key, is_test = key, candidate
     train = [s for s, t in zip(sections, is_test, strict=True) if not t]

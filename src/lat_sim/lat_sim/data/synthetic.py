@@ -146,7 +146,7 @@ def synthetic_section(
 ) -> PreparedSection:
     """A prepared section of ``steps`` rows along ``road`` (estimate exact if no noise)."""
     ts, n = float(sample_time_s), int(horizon_steps)
-    t = start_time_s + ts * np.arange(steps)
+    t = start_time_s + ts * np.arange(steps, dtype=np.float64)
     v_sim = speed(t)
     s = np.concatenate(([0.0], np.cumsum(v_sim[:-1] * ts)))
     # Planned speeds are the recorded future speeds; planned positions follow them.

@@ -25,9 +25,13 @@ import random
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
+
+if TYPE_CHECKING:  # the node is built by the caller (rclpy is imported late)
+    from lat_sim.ros.play import PlayNode
 
 GOLDEN_BAGS = ("synthetic_highway", "udacity_hmb1", "comma2k19_example1")
 GOLDEN_STEPS = 150
@@ -44,17 +48,17 @@ def goldens_dir(bags_dir: Path) -> Path:
     return bags_dir / "goldens"
 
 
-def stored_parameters(bags_dir: Path, bag: str) -> dict[str, object]:
+def stored_parameters(bags_dir: Path, bag: str) -> dict[str, Any]:
     """The ``ros__parameters`` of ``bags/goldens/<bag>.yaml``."""
     text = (goldens_dir(bags_dir) / f"{bag}.yaml").read_text()
     return dict(yaml.safe_load(text)["/**"]["ros__parameters"])
 
 
-def play_golden(node: object, bags_dir: Path, bag: str) -> dict[str, np.ndarray]:
+def play_golden(node: PlayNode, bags_dir: Path, bag: str) -> dict[str, np.ndarray]:
     """Play the first GOLDEN_STEPS steps of ``bag`` through the planner ``node`` (a
     :class:`~lat_sim.ros.play.PlayNode`) talks to; the arrays of a golden."""
     stored = stored_parameters(bags_dir, bag)
-    result = node.play(  # type: ignore[attr-defined]
+    result = node.play(
         bags_dir / bag,
         int(stored["horizon_steps"]),
         float(stored["sample_time"]),
@@ -111,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             planner.close()
         out = goldens_dir(args.bags_dir) / f"{bag}.npz"
         if args.regenerate:
-            np.savez_compressed(out, **got)
+            np.savez_compressed(out, allow_pickle=True, **got)  # the default, named for mypy
             print(f"{out}: {got['stamps'].shape[0]} planned steps")
         else:
             with np.load(out) as data:

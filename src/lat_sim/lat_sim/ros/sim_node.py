@@ -600,7 +600,12 @@ def planner_parameters_for(sections: Sequence[PreparedSection]) -> dict[str, flo
         "u_min": first.u_min,
         "u_max": first.u_max,
     }
-    PlannerParameters(**values)  # validated like the planner's own
+    PlannerParameters(  # validated like the planner's own
+        horizon_steps=first.horizon_steps,
+        sample_time=first.ts,
+        u_min=first.u_min,
+        u_max=first.u_max,
+    )
     return values
 
 

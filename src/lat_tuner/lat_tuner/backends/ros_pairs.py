@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+from typing import TYPE_CHECKING
 
 import numpy as np
 from lat_planner.errors import PlannerError
@@ -26,6 +27,9 @@ from lat_sim.closed_loop.section import PreparedSection
 from numpy.typing import NDArray
 
 from lat_tuner.errors import TunerError
+
+if TYPE_CHECKING:  # imported where it is used: importing this module starts no ROS
+    from lat_sim.ros.sim_node import SimNode
 
 # The planner's own settings for a lock-step replay: kappa_dot from the sim's accel
 # (deterministic), as the sim node checks at every step.
@@ -70,7 +74,7 @@ class RosBackend:
         except PlannerError as err:
             raise TunerError(f"the ros backend needs the built workspace: {err}") from err
         self.context = init_context()
-        self.pairs: list[tuple[PlannerProcess, object, str]] = []
+        self.pairs: list[tuple[PlannerProcess, SimNode, str]] = []
         try:
             for i in range(workers):
                 namespace = f"/lat_tuner_w{i}"
@@ -89,30 +93,32 @@ class RosBackend:
             self.close()
             raise
 
-    def _wait_for_pair(self, process: PlannerProcess, node: object, namespace: str) -> None:
+    def _wait_for_pair(self, process: PlannerProcess, node: SimNode, namespace: str) -> None:
         """Until the pair's planner subscribes to its inputs and publishes its answers."""
         from lat_sim.errors import SimError
 
         if process.poll() is not None:
             raise TunerError(f"planner {namespace}/lat_planner exited: {process.exit_reason()}")
         try:
-            node.wait_for_planner(self.timeout_s)  # type: ignore[attr-defined]
+            node.wait_for_planner(self.timeout_s)
         except SimError as err:
             reason = process.exit_reason() if process.poll() is not None else ""
             raise TunerError(f"planner {namespace}/lat_planner not ready: {err} {reason}") from err
 
-    def _evaluate(self, pair: tuple[PlannerProcess, object, str], row: NDArray) -> float:
+    def _evaluate(self, pair: tuple[PlannerProcess, SimNode, str], row: NDArray) -> float:
         from lat_sim.errors import EvaluationError, SimError
         from lat_sim.ros.sim_node import PlannerRefusedError, ReplayInterruptedError, replay
 
         process, node, name = pair
-        values = {n: float(v) for n, v in zip(WEIGHT_NAMES, row[:5], strict=True)}
+        values: dict[str, object] = {
+            n: float(v) for n, v in zip(WEIGHT_NAMES, row[:5], strict=True)
+        }
         values["decay"] = float(row[5])
-        result = node.set_planner_parameters(values, name, self.timeout_s)  # type: ignore[attr-defined]
+        result = node.set_planner_parameters(values, name, self.timeout_s)
         if not result.successful:
             raise TunerError(f"planner {name} rejected candidate {values}: {result.reason}")
         try:
-            return replay(node, self.sections, self.dcfp, self.timeout_s).total_cost  # type: ignore[arg-type]
+            return replay(node, self.sections, self.dcfp, self.timeout_s).total_cost
         except (PlannerRefusedError, EvaluationError):
             return float("inf")  # the candidate's QP failed or its closed loop diverged
         except ReplayInterruptedError:
@@ -134,7 +140,7 @@ class RosBackend:
                 out[j] = self._evaluate(self.pairs[pair_index], rows[j])
 
         for _, node, _ in self.pairs:
-            node.cancel.clear()  # type: ignore[attr-defined]
+            node.cancel.clear()
         pool = ThreadPoolExecutor(len(self.pairs))
         futures = [pool.submit(run, i) for i in range(len(self.pairs))]
         try:
@@ -147,7 +153,7 @@ class RosBackend:
             # Ctrl-C: every replay stops at its next wait (at most 0.1 s), nothing is
             # left running, and the caller's interrupted / --resume message follows.
             for _, node, _ in self.pairs:
-                node.cancel.set()  # type: ignore[attr-defined]
+                node.cancel.set()
             pool.shutdown(wait=True, cancel_futures=True)
             raise KeyboardInterrupt from None
         finally:
@@ -159,7 +165,7 @@ class RosBackend:
         # within a few seconds however many pairs run, not one stop timeout each).
         for process, node, _ in self.pairs:
             try:
-                node.destroy_node()  # type: ignore[attr-defined]
+                node.destroy_node()
             finally:
                 if process.poll() is None:
                     process.popen.terminate()

@@ -107,7 +107,7 @@ def write_checkpoint(path: Path, data: CheckpointData) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with open(tmp, "wb") as stream:
-            np.savez(stream, **arrays)
+            np.savez(stream, allow_pickle=True, **arrays)  # the default, named for mypy
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(tmp, path)
