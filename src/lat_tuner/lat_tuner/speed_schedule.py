@@ -45,8 +45,8 @@ from lat_tuner.search import (
     DESettings,
     SearchOutcome,
     SearchSettings,
-    run_de,
 )
+from lat_tuner.search.optimizers import optimizer_of
 from lat_tuner.search.problem import DECAY_BOUNDS, LOG10_WEIGHT_BOUNDS
 from lat_tuner.tune import tune
 
@@ -144,7 +144,7 @@ def tune_schedule(
         )
         return np.asarray(costs).sum(axis=1)
 
-    outcome = run_de(
+    outcome = optimizer_of(scheduled_settings).run(
         objective, schedule_bounds(k), schedule_variables(start, k), scheduled_settings
     )
     schedule = schedule_from_variables(outcome.variables, breakpoints)

@@ -27,6 +27,7 @@ from lat_tuner.search.scipy_de_state import (
     make_solver,
     restore,
 )
+from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
 X0 = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
 REQUIREMENTS = Path(__file__).resolve().parents[3] / "requirements.txt"
@@ -66,7 +67,9 @@ def test_scipy_is_the_release_the_adapter_was_written_against() -> None:
 
 
 def test_the_settings_offer_exactly_the_solvers_strategies() -> None:
-    assert set(STRATEGIES) == set(Solver._binomial) | set(Solver._exponential)
+    assert set(STRATEGIES) == set(DifferentialEvolutionSolver._binomial) | set(
+        DifferentialEvolutionSolver._exponential
+    )
 
 
 def test_the_tables_are_disjoint_and_every_entry_has_a_reason() -> None:

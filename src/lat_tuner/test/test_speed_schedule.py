@@ -13,7 +13,7 @@ from lat_sim.closed_loop.fast_evaluator import FastEvaluator
 from lat_sim.data.synthetic import random_sections
 from lat_tuner.errors import TunerError
 from lat_tuner.paper_sets import paper_dcfp
-from lat_tuner.search import DESettings
+from lat_tuner.search import CMAESSettings, DESettings
 from lat_tuner.speed_schedule import (
     CrossValidation,
     FoldOutcome,
@@ -86,6 +86,17 @@ def test_a_scheduled_tuning_is_never_worse_on_its_training_data(sections) -> Non
     assert result.schedule.speed_breakpoints == BANDS_MPS
     # The population is the single search's size: popsize x 5 members.
     assert result.outcome.evaluations % (round(3 * 5 / 13) * 13) == 0
+
+
+def test_a_scheduled_tuning_runs_the_optimizer_of_its_settings(sections) -> None:
+    # CMA-ES settings are searched by CMA-ES (DE's run refused them: no strategy).
+    settings = CMAESSettings(seed=1, maxiter=2, popsize=2)
+    start = CostFunctionParameters(1.0, 1.0, 1.0, 1.0, 1.0)
+    result = tune_schedule(sections, DCFP, BANDS_MPS, settings, start)
+    assert result.outcome.generations == 2
+    # CMA-ES's population: popsize x the 4 K + 1 = 13 search variables.
+    assert result.outcome.evaluations == 2 * 2 * 13
+    assert result.schedule.speed_breakpoints == BANDS_MPS
 
 
 def test_cross_validation_tunes_and_judges_each_fold(sections) -> None:

@@ -257,7 +257,8 @@ def _same(a: object, b: object) -> bool:
         return a is None and b is None
     if type(a) is not type(b):
         return False
-    return bool(a == b) or (isinstance(a, float) and math.isnan(a) and math.isnan(float(b)))
+    nan_both = isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)
+    return bool(a == b) or nan_both
 
 
 def _vector(value: object, shape: tuple[int, ...], finite: bool = True) -> str | None:
@@ -280,15 +281,18 @@ def _check_value(name: str, value: object, fresh: CMA) -> str | None:
     box = fresh._bounds
     if name in ("_mean", "best_variables"):
         return _vector(value, (n,)) or (
-            None if _inside(value, box) else "is outside the box"  # type: ignore[arg-type]
+            None if isinstance(value, np.ndarray) and _inside(value, box) else "is outside the box"
         )
     if name == "population":
         return _vector(value, (popsize, n)) or (
-            None if _inside(value, box) else "is outside the box"  # type: ignore[arg-type]
+            None if isinstance(value, np.ndarray) and _inside(value, box) else "is outside the box"
         )
     if name == "costs":
         problem = _vector(value, (popsize,), finite=False)
-        return problem or (None if not np.any(np.isnan(value)) else "holds NaN")  # type: ignore[arg-type]
+        # With no problem, value is a float array (the isinstance tells mypy so).
+        if problem is not None or not isinstance(value, np.ndarray):
+            return problem
+        return None if not np.any(np.isnan(value)) else "holds NaN"
     if name in ("_p_sigma", "_pc"):
         return _vector(value, (n,))
     if name == "_C":
@@ -387,7 +391,7 @@ def restore(run: CMAESRun, state: SolverState, source: str) -> None:
     for name in STATE:
         if name != _RNG:
             setattr(optimizer, name, values[name])
-    run.population = values["population"]  # type: ignore[assignment]
-    run.costs = values["costs"]  # type: ignore[assignment]
-    run.best_variables = values["best_variables"]  # type: ignore[assignment]
-    run.best_cost = float(values["best_cost"])  # type: ignore[arg-type]
+    run.population = values["population"]  # type: ignore[assignment]  # checked by _check_value above
+    run.costs = values["costs"]  # type: ignore[assignment]  # checked by _check_value above
+    run.best_variables = values["best_variables"]  # type: ignore[assignment]  # checked by _check_value above
+    run.best_cost = float(values["best_cost"])  # type: ignore[arg-type]  # checked by _check_value above

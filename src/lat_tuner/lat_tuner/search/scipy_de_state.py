@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import scipy
@@ -37,7 +37,24 @@ from lat_tuner.search.settings import DESettings
 from lat_tuner.search.state import SolverState
 
 SCIPY_VERSION = "1.17.1"
-Solver = DifferentialEvolutionSolver  # for type hints outside this module
+
+
+class Solver(Protocol):
+    """What this package uses of scipy's private DifferentialEvolutionSolver (scipy has
+    no type information: this names the attributes we rely on, for the type checker)."""
+
+    population_energies: NDArray[np.float64]
+    random_number_generator: np.random.Generator
+
+    @property
+    def x(self) -> NDArray[np.float64]: ...
+
+    def __next__(self) -> tuple[NDArray[np.float64], float]: ...
+
+    def __enter__(self) -> Solver: ...
+
+    def __exit__(self, *exc_info: object) -> None: ...
+
 
 _MANGLED = "_DifferentialEvolutionSolver__"
 

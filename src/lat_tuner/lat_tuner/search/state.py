@@ -6,6 +6,7 @@ Shared by the adapters of both optimizers (:mod:`lat_tuner.search.scipy_de_state
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 from numpy.typing import NDArray
@@ -23,5 +24,5 @@ class SolverState(NamedTuple):
 
     arrays: dict[str, NDArray[Any]]
     kinds: dict[str, str]
-    rng_state: dict[str, Any]
+    rng_state: Mapping[str, Any]
     library_version: str
