@@ -24,7 +24,7 @@ twenty times faster than OSQP at every step.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -146,7 +146,7 @@ def neutral_weights(
     return 1.0 / variance
 
 
-def neutral_cfp(weights: Sequence[float]) -> dict[str, float]:
+def neutral_cfp(weights: Iterable[float]) -> dict[str, float]:
     """The weights as the planner's parameter names (the ``--json`` object)."""
     return {name: float(w) for name, w in zip(WEIGHT_NAMES, weights, strict=True)}
 

@@ -15,6 +15,7 @@ import platform
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
@@ -91,7 +92,7 @@ def _relative_change(before: float, after: float) -> float:
     return (after - before) / before if before else float("nan")
 
 
-def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> dict[str, object]:
+def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> dict[str, Any]:
     """report.json's content (costs of the DCFP planner and the tuned planner)."""
     dcfp = result.dcfp
     baseline = dcfp.as_planner_parameters(decay=1.0)
@@ -197,7 +198,7 @@ _SIGNALS = (
 )
 
 
-def dynamics_markdown(dynamics: dict[str, object]) -> list[str]:
+def dynamics_markdown(dynamics: dict[str, Any]) -> list[str]:
     """report.md's driving-dynamics section: per split, desired vs both planners."""
     limit = dynamics["definitions"]["offset_limit_m"]
     text = [
@@ -263,7 +264,7 @@ def dynamics_markdown(dynamics: dict[str, object]) -> list[str]:
 _PLANNER_NAMES = ("DCFP planner", "tuned planner")
 
 
-def write_markdown(path: Path, report: dict[str, object]) -> None:
+def write_markdown(path: Path, report: dict[str, Any]) -> None:
     dcfp, tuned = report["dcfp"], report["tuned_cfp"]
     names = list(tuned)
     weights = [
@@ -429,7 +430,7 @@ def plot_driving_dynamics(
     plt.close(fig)
 
 
-def schedule_markdown(block: dict[str, object]) -> list[str]:
+def schedule_markdown(block: dict[str, Any]) -> list[str]:
     """The speed-schedule section of report.md (``tune --speed-bands``)."""
     cv = block["cross_validation"]
     kept = (
@@ -494,7 +495,7 @@ def add_ros_validation(out: Path, report: dict[str, object], validation: dict[st
 
 def write_summary(
     out: Path, result: TuneResult, data: TuningData
-) -> tuple[dict[str, object], CostFunctionParameters]:
+) -> tuple[dict[str, Any], CostFunctionParameters]:
     """The part of :func:`write_outputs` without closed loops: tuned.yaml, and report.json
     and report.md of the summary (costs, search, settings, data). Returns the report and
     the tuned planner's parameters."""
@@ -523,7 +524,7 @@ def write_outputs(
     drives = {
         split: section_drives(splits[split], by_planner) for split, by_planner in runs.items()
     }
-    dynamics: dict[str, object] = {"definitions": DYNAMICS_DEFINITIONS}
+    dynamics: dict[str, Any] = {"definitions": DYNAMICS_DEFINITIONS}
     dynamics.update(
         {split: dynamics_summary(drives[split]) if split in drives else None for split in splits}
     )

@@ -13,6 +13,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from lat_planner.errors import ParameterError
@@ -176,7 +177,7 @@ def speed_schedule(
     )
 
 
-def print_table(report: dict[str, object]) -> None:
+def print_table(report: dict[str, Any]) -> None:
     costs = report["costs"]
     print(f"{'data':<6} {'J, DCFP planner':>16} {'J, tuned planner':>17} {'change':>9}")
     for label in ("train", "test"):
@@ -192,15 +193,15 @@ def print_table(report: dict[str, object]) -> None:
     print("tuned CFP: " + ", ".join(f"{k}={v:.4g}" for k, v in tuned.items()))
 
 
-def validate(out: Path, report: dict[str, object], result: object, data: object) -> None:
+def validate(out: Path, report: dict[str, object], result: TuneResult, data: TuningData) -> None:
     """``--validate-ros``: the tuned planner through a real node (lat_tuner.validation)."""
     from lat_tuner.search.problem import scaled_like
     from lat_tuner.validation import validate_over_ros
 
-    sections = data.test or data.train  # type: ignore[attr-defined]
-    tuned = scaled_like(result.tuned_cfp, result.dcfp)  # type: ignore[attr-defined]
+    sections = data.test or data.train
+    tuned = scaled_like(result.tuned_cfp, result.dcfp)
     try:
-        validation = validate_over_ros(sections, tuned, result.dcfp)  # type: ignore[attr-defined]
+        validation = validate_over_ros(sections, tuned, result.dcfp)
     except (TunerError, SimError) as err:
         fail(PROG, f"validation through a planner node failed (outputs are written): {err}")
     except KeyboardInterrupt:

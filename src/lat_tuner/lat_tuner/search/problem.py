@@ -9,6 +9,7 @@ w_kappa_ddot is 1.
 from __future__ import annotations
 
 import math
+from typing import TypeVar
 
 import numpy as np
 from lat_planner.planner_parameters import PARAMETER_SPECS
@@ -53,9 +54,11 @@ def initial_variables(dcfp: DesiredCostFunctionParameters) -> NDArray[np.float64
     return np.append(logs, 1.0)
 
 
-def scaled_like(
-    cfp: CostFunctionParameters | SpeedScheduledCFP, dcfp: DesiredCostFunctionParameters
-) -> CostFunctionParameters | SpeedScheduledCFP:
+# Either kind of planner weights; scaled_like gives back the kind it was given.
+PlannerWeightsT = TypeVar("PlannerWeightsT", CostFunctionParameters, SpeedScheduledCFP)
+
+
+def scaled_like(cfp: PlannerWeightsT, dcfp: DesiredCostFunctionParameters) -> PlannerWeightsT:
     """``cfp`` with all weights scaled so that w_kappa_ddot equals the DCFP's.
 
     The paper reports tuned weights this way (Table 2) so that they compare
