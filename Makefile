@@ -34,6 +34,7 @@ tune: setup
 
 lint: setup
 	$(VENV)/bin/ruff check src test
+	$(VENV)/bin/mypy src/lat_planner/lat_planner src/lat_sim/lat_sim src/lat_tuner/lat_tuner
 
 test: setup lint
 	$(ACTIVATE) && python -m pytest

@@ -186,7 +186,7 @@ class _Listener:
         import time
 
         end = time.monotonic() + timeout_s
-        while any(p.get_subscription_count() < 1 for p in publishers):  # type: ignore[attr-defined]
+        while any(p.get_subscription_count() < 1 for p in publishers):  # type: ignore[attr-defined]  # rclpy publishers are untyped
             assert time.monotonic() < end, "the planner did not subscribe"
             self.executor.spin_once(timeout_sec=0.05)
         self.spin(0.2)

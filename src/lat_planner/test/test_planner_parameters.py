@@ -62,7 +62,7 @@ def test_with_changes_builds_a_new_value_and_keeps_the_old() -> None:
     assert {n: getattr(new, n) for n in CHANGED} == CHANGED
     assert old == PlannerParameters()
     with pytest.raises(FrozenInstanceError):
-        old.decay = 0.5  # type: ignore[misc]
+        old.decay = 0.5  # type: ignore[misc]  # frozen on purpose: the test
 
 
 @pytest.mark.parametrize(

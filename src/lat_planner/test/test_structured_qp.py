@@ -30,7 +30,7 @@ from .conftest import independent_least_squares, random_cfp, random_problem
 PLAN_RTOL = 1e-9
 
 
-def structured(problem, cfp):  # type: ignore[no-untyped-def]
+def structured(problem, cfp):
     inputs, passes = solve_plan(
         problem.speeds_mps, problem.reference, problem.initial_state, problem.sample_time_s,
         cfp.as_tuple()[:5], cfp.decay, problem.u_min, problem.u_max,
@@ -48,7 +48,7 @@ def test_unbounded_plan_equals_stacked_least_squares(rng: np.random.Generator) -
         assert np.max(np.abs(got - expected)) <= PLAN_RTOL * np.max(np.abs(expected))
 
 
-def assert_kkt_point(problem, cfp, got: np.ndarray) -> bool:  # type: ignore[no-untyped-def]
+def assert_kkt_point(problem, cfp, got: np.ndarray) -> bool:
     """The KKT conditions of the stacked least squares (gradient zero on free inputs,
     pointing out of the box on bound ones) and an objective no worse than scipy's
     BVLS (which, on some problems, stops at a worse point). Returns whether a bound
@@ -81,7 +81,7 @@ def test_bounded_plan_meets_the_kkt_conditions_of_the_stacked_problem(
     assert active >= 5, "the bounded cases must really have active bounds"
 
 
-def arguments(problem, cfp):  # type: ignore[no-untyped-def]
+def arguments(problem, cfp):
     """The leading arguments of the structured_qp kernels for one problem."""
     return (
         problem.speeds_mps, problem.reference, problem.sample_time_s, *cfp.as_tuple()[:5],
@@ -89,7 +89,7 @@ def arguments(problem, cfp):  # type: ignore[no-untyped-def]
     )  # fmt: skip
 
 
-def bounds_of(fixed: np.ndarray, problem) -> np.ndarray:  # type: ignore[no-untyped-def]
+def bounds_of(fixed: np.ndarray, problem) -> np.ndarray:
     return np.where(fixed < 0, problem.u_min, problem.u_max).astype(np.float64)
 
 
@@ -117,7 +117,7 @@ def test_a_partial_riccati_pass_equals_a_whole_one(
         assert np.array_equal(partial, whole)
 
 
-def start_from(problem, cfp, fixed):  # type: ignore[no-untyped-def]
+def start_from(problem, cfp, fixed):
     """Plan, gains and work rows of the working set ``fixed`` (as the last round leaves them)."""
     n = problem.horizon_steps
     u_fixed = bounds_of(fixed, problem)

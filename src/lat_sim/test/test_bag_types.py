@@ -49,7 +49,7 @@ def test_track_rejects_2d_stamps() -> None:
 @pytest.mark.parametrize("stamp", [1.5, True, "7"])
 def test_lane_rejects_a_stamp_that_is_not_integer_ns(stamp: object) -> None:
     with pytest.raises(BagError, match="stamp_ns must be integer nanoseconds"):
-        LaneModel(stamp, np.zeros((2, 2)), np.zeros(2))  # type: ignore[arg-type]
+        LaneModel(stamp, np.zeros((2, 2)), np.zeros(2))  # type: ignore[arg-type]  # a wrong type on purpose
 
 
 def test_lane_takes_numpy_integer_stamp_as_int() -> None:

@@ -114,7 +114,7 @@ def test_writer_refuses_compression_of_sqlite3(tmp_path: Path) -> None:
 
 def test_writer_refuses_what_is_not_a_drive(tmp_path: Path) -> None:
     with pytest.raises(BagError, match=r"expected a RawDrive or \(OdometryTrack, \[LaneModel"):
-        write_raw_bag(tmp_path / "bag", ("odometry", []))  # type: ignore[arg-type]
+        write_raw_bag(tmp_path / "bag", ("odometry", []))  # type: ignore[arg-type]  # a wrong type on purpose
 
 
 def test_writer_refuses_a_drive_the_reader_would_reject(tmp_path: Path) -> None:

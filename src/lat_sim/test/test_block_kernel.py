@@ -34,7 +34,7 @@ def diverging_section(seed: int) -> PreparedSection:
     return PreparedSection(name="far_off", **arrays)
 
 
-def both_kernels(evaluator: FastEvaluator, cfps: np.ndarray):  # type: ignore[no-untyped-def]
+def both_kernels(evaluator: FastEvaluator, cfps: np.ndarray):
     block = evaluator.evaluate_population(cfps, SET_A, return_counts=True)
     pair = evaluator.evaluate_population(cfps, SET_A, return_counts=True, kernel="pair")
     return block, pair

@@ -123,7 +123,7 @@ CASES = [
 
 
 def _case_id(case: object) -> str:
-    name, args = case.values if hasattr(case, "values") else case  # type: ignore[union-attr]
+    name, args = case.values if hasattr(case, "values") else case  # type: ignore[union-attr]  # a pytest.param or a tuple
     return f"{name} {' '.join(args)}".replace(LONG, "LONG")
 
 

@@ -177,7 +177,7 @@ def _set(msg: object, dotted: str, value: float) -> None:
 
 def _with_stamp(msg: object, stamp_ns: int) -> None:
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec  # type: ignore[attr-defined]
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec  # type: ignore[attr-defined]  # rosbags messages are untyped
 
 
 @st.composite

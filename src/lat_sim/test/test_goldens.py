@@ -57,7 +57,7 @@ def test_stored_parameters_are_valid_planner_parameters(bag: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def player(session_domain_id: int):  # type: ignore[no-untyped-def]
+def player(session_domain_id: int):
     """A planner for open-loop plays (no accel: it must not wait for one) and its player."""
     import rclpy
     from lat_planner.ros.launch import start_planner

@@ -44,7 +44,7 @@ def box_cfps(rng: np.random.Generator, count: int) -> np.ndarray:
     )
 
 
-def block_for(problem, cfps: np.ndarray, states: np.ndarray):  # type: ignore[no-untyped-def]
+def block_for(problem, cfps: np.ndarray, states: np.ndarray):
     buf, taus, rows = sqb.lane_buffers(problem.horizon_steps)
     sqb.set_weights(buf, cfps)
     for q in range(4):
@@ -57,7 +57,7 @@ def lane_rows(taus: np.ndarray, row: int) -> np.ndarray:
     return taus[:, row * L : (row + 1) * L].T
 
 
-def scalar_plan(problem, cfp: np.ndarray, x0: np.ndarray, fixed=None):  # type: ignore[no-untyped-def]
+def scalar_plan(problem, cfp: np.ndarray, x0: np.ndarray, fixed=None):
     n = problem.horizon_steps
     u = np.zeros(n)
     fixed = np.zeros(n, dtype=np.int8) if fixed is None else fixed.astype(np.int8)

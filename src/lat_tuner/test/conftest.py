@@ -41,7 +41,7 @@ def _recording_class(name: str, calls: list[dict[str, object]]) -> type:
             **kwargs: object,
         ) -> None:
             calls.append({"args": args, **kwargs})
-            super().__init__(sections, dcfp)  # type: ignore[arg-type]
+            super().__init__(sections, dcfp)  # type: ignore[arg-type]  # the parent class takes these
 
     Recorder.__name__ = Recorder.__qualname__ = name  # what backend_name reads
     return Recorder

@@ -22,7 +22,7 @@ def test_the_tuning_figure_times_a_tuning(
     seen: list[DESettings] = []
 
     def small_settings(**fields: object) -> DESettings:
-        settings = DESettings(**{**fields, "maxiter": 2, "popsize": 1})  # type: ignore[arg-type]
+        settings = DESettings(**{**fields, "maxiter": 2, "popsize": 1})  # type: ignore[arg-type]  # mypy cannot count ** of a dict
         seen.append(settings)
         return settings
 

@@ -1,6 +1,7 @@
 """``lat_tuner experiment``: every option reaches what it is for; bad input is one line."""
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -12,13 +13,13 @@ Calls = dict[str, list[dict[str, object]]]
 
 
 class Spy:
-    def __init__(self, function: object) -> None:
+    def __init__(self, function: Callable[..., object]) -> None:
         self.function = function
         self.calls: list[tuple[tuple, dict]] = []
 
     def __call__(self, *args: object, **kwargs: object) -> object:
         self.calls.append((args, kwargs))
-        return self.function(*args, **kwargs)  # type: ignore[operator]
+        return self.function(*args, **kwargs)
 
 
 @pytest.fixture

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
@@ -25,13 +26,13 @@ Calls = dict[str, list[dict[str, object]]]
 class Spy:
     """Wraps a function, recording the arguments of every call."""
 
-    def __init__(self, function: object) -> None:
+    def __init__(self, function: Callable[..., object]) -> None:
         self.function = function
         self.calls: list[tuple[tuple, dict]] = []
 
     def __call__(self, *args: object, **kwargs: object) -> object:
         self.calls.append((args, kwargs))
-        return self.function(*args, **kwargs)  # type: ignore[operator]
+        return self.function(*args, **kwargs)
 
 
 def summary_outputs(out: Path, result: object, data: object, plots: bool = True) -> dict:
@@ -40,7 +41,7 @@ def summary_outputs(out: Path, result: object, data: object, plots: bool = True)
     backend, data), but no driving dynamics, deviations or plots. Those depend on no
     option but --no-plots; test_report.py tests them, and ``real_run`` (below) and the
     --test-fraction 0 test run the CLI with the real ``write_outputs``."""
-    return write_summary(out, result, data)[0]  # type: ignore[arg-type]
+    return write_summary(out, result, data)[0]  # type: ignore[arg-type]  # a stand-in result
 
 
 @pytest.fixture
@@ -247,7 +248,7 @@ def test_dcfp_reaches_tune(
     tune_cli.main(_args(prepared, tmp_path / "o", dcfp=text))
     ((args, _),) = spies["tune"].calls
     assert args[1] == expected
-    assert _report(tmp_path / "o")["dcfp"] == asdict(expected)  # type: ignore[call-overload]
+    assert _report(tmp_path / "o")["dcfp"] == asdict(expected)  # type: ignore[call-overload]  # report values are JSON objects
 
 
 def test_out_holds_every_output_and_the_checkpoint(real_run: tuple) -> None:
@@ -589,9 +590,9 @@ def test_test_fraction_0_tunes_one_section_without_a_test_set(
     assert "no test set (--test-fraction 0)" in capsys.readouterr().out
 
 
-def _one_line_exit(capsys: pytest.CaptureFixture, call: object) -> tuple[int, str]:
+def _one_line_exit(capsys: pytest.CaptureFixture, call: Callable[[], object]) -> tuple[int, str]:
     with pytest.raises(SystemExit) as exit_info:
-        call()  # type: ignore[operator]
+        call()
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err, err
     return int(exit_info.value.code), err

@@ -339,7 +339,7 @@ def test_a_checkpoint_of_other_settings_is_refused_before_any_evaluation(
     def must_not_run(population: np.ndarray) -> np.ndarray:
         raise AssertionError("evaluated before the checkpoint was checked")
 
-    other = CMAESSettings(**{**base, **change})  # type: ignore[arg-type]
+    other = CMAESSettings(**{**base, **change})  # type: ignore[arg-type]  # mypy cannot count ** of a dict
     message = re.escape(f"checkpoint {path} is of another tuning (differs in: {differs})")
     with pytest.raises(CheckpointError, match=message):
         run_cmaes(

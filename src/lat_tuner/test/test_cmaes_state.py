@@ -1,6 +1,7 @@
 """The adapter over cmaes.CMA's state: complete, exact restore, refusals."""
 
 import re
+from collections.abc import Callable
 from importlib.metadata import version
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from lat_tuner.search.cmaes_state import (
 )
 from lat_tuner.search.problem import BOUNDS
 from lat_tuner.search.settings import CMAESSettings
+from lat_tuner.search.state import SolverState
 
 X0 = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
 REQUIREMENTS = Path(__file__).resolve().parents[3] / "requirements.txt"
@@ -184,12 +186,12 @@ def test_the_cached_gaussian_of_the_generator_is_part_of_the_state() -> None:
     ],
 )
 def test_a_damaged_or_foreign_state_is_refused_and_changes_nothing(
-    damage: object, message: str
+    damage: Callable[[SolverState], SolverState], message: str
 ) -> None:
     settings = CMAESSettings(seed=5)
     run = make_run(BOUNDS, X0, settings)
     advance(run, settings, 2)
-    state = damage(capture(run))  # type: ignore[operator]
+    state = damage(capture(run))
     fresh = make_run(BOUNDS, X0, settings)
     before = capture(fresh)
     with pytest.raises(CheckpointError, match=re.escape(message)):

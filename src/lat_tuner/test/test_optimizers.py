@@ -32,7 +32,7 @@ def test_settings_from_options_are_of_the_entry_and_carry_the_values(name: str) 
 
 def test_a_value_of_no_search_is_refused() -> None:
     with pytest.raises(TunerError, match="must be a DESettings or CMAESSettings"):
-        optimizer_of({"seed": 1})  # type: ignore[arg-type]
+        optimizer_of({"seed": 1})  # type: ignore[arg-type]  # a wrong type on purpose
 
 
 @pytest.mark.parametrize("name", tuple(OPTIMIZERS))

@@ -16,7 +16,7 @@ def test_defaults_are_scipys() -> None:
 
 def test_settings_are_frozen() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
-        DESettings().popsize = 3  # type: ignore[misc]
+        DESettings().popsize = 3  # type: ignore[misc]  # frozen on purpose: the test
 
 
 def test_a_mutation_range_is_kept_as_a_tuple_of_floats() -> None:
@@ -66,7 +66,7 @@ def test_each_settings_type_names_its_optimizer_outside_its_fields() -> None:
     s = CMAESSettings()
     assert (s.seed, s.popsize, s.maxiter, s.tol, s.atol, s.sigma0) == (0, None, 100, 0.01, 0.0, 0.2)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        s.sigma0 = 0.3  # type: ignore[misc]
+        s.sigma0 = 0.3  # type: ignore[misc]  # frozen on purpose: the test
 
 
 @pytest.mark.parametrize(

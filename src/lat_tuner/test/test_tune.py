@@ -10,7 +10,7 @@ from lat_sim.data.synthetic import random_sections
 from lat_tuner.backends.base import InProcessBackend, ReferenceBackend
 from lat_tuner.errors import CheckpointError, TunerError
 from lat_tuner.paper_sets import paper_dcfp
-from lat_tuner.search import CMAESSettings, DESettings
+from lat_tuner.search import CMAESSettings, DESettings, Generation
 from lat_tuner.search.problem import initial_variables
 from lat_tuner.tune import check_checkpoint, tune
 
@@ -21,7 +21,7 @@ class CountingBackend(InProcessBackend):
     """The in-process backend, counting what tune asks of it."""
 
     def __init__(self, *args: object) -> None:
-        super().__init__(*args)  # type: ignore[arg-type]
+        super().__init__(*args)  # type: ignore[arg-type]  # the parent class takes these
         self.populations: list[int] = []
         self.closed = False
 
@@ -79,8 +79,8 @@ def test_a_stopped_tuning_resumes_to_the_identical_result(
     full = tune(train, dcfp, settings, backend)
     path = tmp_path / "checkpoint.npz"
 
-    def stop_after_three(record: object, best: object) -> None:
-        if record.generation == 3:  # type: ignore[attr-defined]
+    def stop_after_three(record: Generation, best: object) -> None:
+        if record.generation == 3:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
@@ -122,7 +122,7 @@ def test_tune_refuses_no_data_and_settings_of_another_type(small_data: tuple) ->
     with pytest.raises(TunerError, match="no training sections"):
         tune([], dcfp, SETTINGS, backend)
     with pytest.raises(TunerError, match="must be a DESettings or CMAESSettings, got dict"):
-        tune(train, dcfp, {"seed": 1}, backend)  # type: ignore[arg-type]
+        tune(train, dcfp, {"seed": 1}, backend)  # type: ignore[arg-type]  # a wrong type on purpose
 
 
 CMAES = CMAESSettings(seed=3, popsize=1, maxiter=3, tol=0.0)
@@ -163,8 +163,8 @@ def test_a_stopped_cmaes_tuning_resumes_and_a_de_checkpoint_is_refused(
     full = tune(train, dcfp, settings, backend)
     path = tmp_path / "checkpoint.npz"
 
-    def stop_after_two(record: object, best: object) -> None:
-        if record.generation == 2:  # type: ignore[attr-defined]
+    def stop_after_two(record: Generation, best: object) -> None:
+        if record.generation == 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):

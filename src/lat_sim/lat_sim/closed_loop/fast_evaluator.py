@@ -396,7 +396,7 @@ def evaluate_population(
 
     Pass a :class:`FastEvaluator` instead of the sections to reuse its packed data.
     """
-    return _as_evaluator(sections).evaluate_population(cfps, dcfp)  # type: ignore[return-value]
+    return _as_evaluator(sections).evaluate_population(cfps, dcfp)  # type: ignore[return-value]  # no return_counts: the array
 
 
 def evaluate_fast(

@@ -41,7 +41,7 @@ def _build_shard(sections: list[PreparedSection], threads: int) -> object:
 
 
 def _shard_costs(evaluator: object, rows: NDArray[np.float64], dcfp: tuple[float, ...]) -> NDArray:
-    return evaluator.evaluate_population(rows, dcfp)  # type: ignore[attr-defined]
+    return evaluator.evaluate_population(rows, dcfp)  # type: ignore[attr-defined]  # a FastEvaluator (_build_shard)
 
 
 class DaskBackend:

@@ -34,7 +34,7 @@ from lat_sim.bench.bench_data import PAPER_TRAIN_S, paper_size_pieces, paper_siz
 from lat_sim.bench.evaluators import evaluator_figures, machine_description, print_rows
 from lat_sim.closed_loop.fast_evaluator import FastEvaluator
 
-from lat_tuner.backends.base import InProcessBackend, make_backend
+from lat_tuner.backends.base import Backend, InProcessBackend, make_backend
 from lat_tuner.paper_sets import paper_dcfp
 from lat_tuner.search import DESettings
 from lat_tuner.search.problem import BOUNDS, cfp_rows
@@ -54,11 +54,11 @@ def _population(seed: int = 0) -> np.ndarray:
     return cfp_rows(middle)
 
 
-def _time_population(backend: object, rows: np.ndarray, repeats: int = 2) -> float:
+def _time_population(backend: Backend, rows: np.ndarray, repeats: int = 2) -> float:
     best = np.inf
     for _ in range(repeats):
         start = time.perf_counter()
-        backend.costs(rows)  # type: ignore[attr-defined]
+        backend.costs(rows)
         best = min(best, time.perf_counter() - start)
     return best
 
