@@ -33,10 +33,9 @@ SET_A = DesiredCostFunctionParameters(14.9, 3.38e4, 1.61e6, 2.34e5, 8.46e3)
 
 
 def numba_thread_count() -> int:
-    """The size of numba's thread pool (``NUMBA_NUM_THREADS``, read when it is asked)."""
-    # numba.config sets its values from the environment at import (globals().update),
-    # which mypy cannot see.
-    threads: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # see above
+    """The size of numba's thread pool (``NUMBA_NUM_THREADS``, read when it is asked;
+    numba.config sets its values from the environment at import, unseen by mypy)."""
+    threads: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set at import
     return threads
 
 

@@ -40,6 +40,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numba
 import numpy as np
@@ -167,6 +168,28 @@ class FastEvaluator:
     def total_steps(self) -> int:
         """Closed-loop steps (planning steps) per candidate: sum of M - 1."""
         return int(np.sum(self.steps - 1))
+
+    @overload
+    def evaluate_population(
+        self,
+        cfps: ArrayLike,
+        dcfp: DesiredCostFunctionParameters | Sequence[float],
+        *,
+        return_counts: Literal[False] = False,
+        kernel: str = "block",
+        speed_breakpoints: Sequence[float] | None = None,
+    ) -> NDArray[np.float64]: ...
+
+    @overload
+    def evaluate_population(
+        self,
+        cfps: ArrayLike,
+        dcfp: DesiredCostFunctionParameters | Sequence[float],
+        *,
+        return_counts: Literal[True],
+        kernel: str = "block",
+        speed_breakpoints: Sequence[float] | None = None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]: ...
 
     def evaluate_population(
         self,
@@ -396,7 +419,7 @@ def evaluate_population(
 
     Pass a :class:`FastEvaluator` instead of the sections to reuse its packed data.
     """
-    return _as_evaluator(sections).evaluate_population(cfps, dcfp)  # type: ignore[return-value]  # no return_counts: the array
+    return _as_evaluator(sections).evaluate_population(cfps, dcfp)
 
 
 def evaluate_fast(

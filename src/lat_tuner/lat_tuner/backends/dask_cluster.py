@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from lat_planner.weights import DesiredCostFunctionParameters
@@ -21,6 +22,9 @@ from lat_sim.closed_loop.section import PreparedSection
 from numpy.typing import NDArray
 
 from lat_tuner.errors import TunerError
+
+if TYPE_CHECKING:  # imported on the workers, where the shards are built
+    from lat_sim.closed_loop.fast_evaluator import FastEvaluator
 
 
 def shard_sections(sections: Sequence[PreparedSection], shards: int) -> list[list[PreparedSection]]:
@@ -32,7 +36,7 @@ def shard_sections(sections: Sequence[PreparedSection], shards: int) -> list[lis
     return [[sections[i] for i in part] for part in parts if len(part)]
 
 
-def _build_shard(sections: list[PreparedSection], threads: int) -> object:
+def _build_shard(sections: list[PreparedSection], threads: int) -> FastEvaluator:
     import numba
     from lat_sim.closed_loop.fast_evaluator import FastEvaluator
 
@@ -40,8 +44,10 @@ def _build_shard(sections: list[PreparedSection], threads: int) -> object:
     return FastEvaluator.from_sections(sections)
 
 
-def _shard_costs(evaluator: object, rows: NDArray[np.float64], dcfp: tuple[float, ...]) -> NDArray:
-    return evaluator.evaluate_population(rows, dcfp)  # type: ignore[attr-defined]  # a FastEvaluator (_build_shard)
+def _shard_costs(
+    evaluator: FastEvaluator, rows: NDArray[np.float64], dcfp: tuple[float, ...]
+) -> NDArray[np.float64]:
+    return evaluator.evaluate_population(rows, dcfp)
 
 
 class DaskBackend:
