@@ -5,6 +5,7 @@ why on the same line."""
 
 from __future__ import annotations
 
+import configparser
 import re
 import subprocess
 import sys
@@ -41,10 +42,16 @@ def test_make_lint_runs_mypy_on_the_packages() -> None:
 
 def test_mypy_is_pinned_and_strict_on_the_planner() -> None:
     assert "mypy==2.4.1" in (ROOT / "requirements.txt").read_text().split("\n")
-    config = (ROOT / "mypy.ini").read_text()
-    strict = config.split("[mypy-lat_planner.*]", 1)[1].split("\n[", 1)[0]
+    config = configparser.ConfigParser()
+    config.read(ROOT / "mypy.ini")
+    strict = config["mypy-lat_planner.*"]
     for option in ("disallow_untyped_defs", "disallow_untyped_calls", "disallow_any_generics"):
-        assert f"{option} = True" in strict
+        assert strict.getboolean(option), option
+    # The sim and the tuner: every function annotated, the numba kernels excepted.
+    assert config["mypy-lat_sim.*,lat_tuner.*"].getboolean("disallow_untyped_defs")
+    kernels = next(s for s in config.sections() if "lat_planner.structured_qp" in s)
+    assert not config[kernels].getboolean("disallow_untyped_defs")
+    assert config["mypy"].getboolean("warn_unused_ignores")
 
 
 def test_every_type_ignore_in_src_says_why() -> None:

@@ -134,7 +134,9 @@ class PlayNode(SimNode):
             if j == chosen[0]:
                 lanes = [lane_bytes[i] for i in range(next_lane)][-1:]
 
-                def resend(lanes=lanes, odom=odom_bytes[j], plan=plan_msg) -> None:
+                def resend(
+                    lanes: list[bytes] = lanes, odom: bytes = odom_bytes[j], plan: object = plan_msg
+                ) -> None:
                     for data in lanes:
                         self._pubs["lane_model"].publish(data)
                     self._pubs["odom"].publish(odom)
