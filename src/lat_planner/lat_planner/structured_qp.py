@@ -63,9 +63,7 @@ def box_tolerance(lo: float, hi: float) -> float:
 
 
 @njit(cache=True)
-def riccati_gains(
-    v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
-):
+def riccati_gains(v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains):
     """Backward Riccati recursion of one planning step (eq. 3 as LQ tracking), whole:
     :func:`riccati_gains_from` from tau = N-1."""
     riccati_gains_from(
@@ -75,9 +73,7 @@ def riccati_gains(
 
 
 @njit(cache=True)
-def riccati_gains_from(
-    top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains
-):
+def riccati_gains_from(top, v_row, ref_row, ts, w0, w1, w2, w3, r, beta, wq, fixed, u_fixed, gains):
     """Backward Riccati recursion of one planning step (eq. 3 as LQ tracking), from
     tau = ``top`` down to 0.
 

@@ -21,7 +21,7 @@ own cells, so the result does not depend on the threads' schedule.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 6e1e52d1c28fb373
+# numba cache key: 8de67402e822d5c6
 
 from __future__ import annotations
 

@@ -41,7 +41,7 @@ rounds, then the dual method), exactly as the scalar kernel.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: e99c701d4e858563
+# numba cache key: 92ce5e0e1de138be
 
 from __future__ import annotations
 
