@@ -24,7 +24,7 @@ twenty times faster than OSQP at every step.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -89,7 +89,7 @@ def load_all_sections(paths: Sequence[str | Path]) -> list[PreparedSection]:
 
 def closed_loop(section: PreparedSection, cfp: CostFunctionParameters) -> ClosedLoopResult:
     """The closed loop of one section (eq. 10) with the structured planner at every step."""
-    weights = cfp.as_tuple()[:5]
+    weights = cfp.weight_tuple()
 
     def first_input(k: int, state: NDArray[np.float64]) -> float:
         inputs, passes = solve_plan(
@@ -146,7 +146,7 @@ def neutral_weights(
     return 1.0 / variance
 
 
-def neutral_cfp(weights: Sequence[float]) -> dict[str, float]:
+def neutral_cfp(weights: Iterable[float]) -> dict[str, float]:
     """The weights as the planner's parameter names (the ``--json`` object)."""
     return {name: float(w) for name, w in zip(WEIGHT_NAMES, weights, strict=True)}
 

@@ -45,8 +45,8 @@ from lat_tuner.search import (
     DESettings,
     SearchOutcome,
     SearchSettings,
-    run_de,
 )
+from lat_tuner.search.optimizers import optimizer_of
 from lat_tuner.search.problem import DECAY_BOUNDS, LOG10_WEIGHT_BOUNDS
 from lat_tuner.tune import tune
 
@@ -88,9 +88,17 @@ def schedule_from_variables(
 ) -> SpeedScheduledCFP:
     k = len(breakpoints)
     row = schedule_rows(variables, k)[0]
-    weights = (tuple(map(float, row[i * k : (i + 1) * k])) for i in range(4))
+    w_d, w_theta, w_kappa, w_kappa_dot = (
+        tuple(map(float, row[i * k : (i + 1) * k])) for i in range(4)
+    )
     return SpeedScheduledCFP(
-        tuple(breakpoints), *weights, w_curvature_accel=1.0, decay=float(row[4 * k + 1])
+        tuple(breakpoints),
+        w_d,
+        w_theta,
+        w_kappa,
+        w_kappa_dot,
+        w_curvature_accel=1.0,
+        decay=float(row[4 * k + 1]),
     )
 
 
@@ -136,7 +144,7 @@ def tune_schedule(
         )
         return np.asarray(costs).sum(axis=1)
 
-    outcome = run_de(
+    outcome = optimizer_of(scheduled_settings).run(
         objective, schedule_bounds(k), schedule_variables(start, k), scheduled_settings
     )
     schedule = schedule_from_variables(outcome.variables, breakpoints)

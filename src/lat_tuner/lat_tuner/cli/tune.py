@@ -177,7 +177,7 @@ def speed_schedule(
     )
 
 
-def print_table(report: dict[str, object]) -> None:
+def print_table(report: dict[str, Any]) -> None:
     costs = report["costs"]
     print(f"{'data':<6} {'J, DCFP planner':>16} {'J, tuned planner':>17} {'change':>9}")
     for label in ("train", "test"):
@@ -205,15 +205,15 @@ def print_warnings(report: Mapping[str, Any]) -> None:
         print(f"warning: {warning['kind']}: {warning['message']}")
 
 
-def validate(out: Path, report: dict[str, object], result: object, data: object) -> None:
+def validate(out: Path, report: dict[str, object], result: TuneResult, data: TuningData) -> None:
     """``--validate-ros``: the tuned planner through a real node (lat_tuner.validation)."""
     from lat_tuner.search.problem import scaled_like
     from lat_tuner.validation import validate_over_ros
 
-    sections = data.test or data.train  # type: ignore[attr-defined]
-    tuned = scaled_like(result.tuned_cfp, result.dcfp)  # type: ignore[attr-defined]
+    sections = data.test or data.train
+    tuned = scaled_like(result.tuned_cfp, result.dcfp)
     try:
-        validation = validate_over_ros(sections, tuned, result.dcfp)  # type: ignore[attr-defined]
+        validation = validate_over_ros(sections, tuned, result.dcfp)
     except (TunerError, SimError) as err:
         fail(PROG, f"validation through a planner node failed (outputs are written): {err}")
     except KeyboardInterrupt:
