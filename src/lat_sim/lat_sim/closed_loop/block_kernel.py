@@ -21,7 +21,7 @@ own cells, so the result does not depend on the threads' schedule.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 253f3d3ebba71478
+# numba cache key: 7f122078625c4705
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ import numpy as np
 from lat_planner.structured_qp import step_model
 from numba import njit, prange
 
-from lat_sim.closed_loop.pair_kernel import ACTIVE_SET_FAILED, NOT_FINITE, OK
+from lat_sim.closed_loop.pair_kernel import ACTIVE_SET_FAILED, NOT_FINITE, OK, add_ride_row
 from lat_sim.closed_loop.structured_qp_block import (
     BLOCK,
     FIX,
@@ -68,12 +68,15 @@ def _retire(sim, j):  # type: ignore[no-untyped-def]
 @njit(cache=True, error_model="numpy")
 def simulate_block(  # type: ignore[no-untyped-def]
     buf, taus, rows, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim,
-    ref_true, costs, status, counts,
+    ref_true, costs, status, counts, first_row, ride, first, s, offset_limit,
 ):  # fmt: skip
     """J (eq. 10-11) of the BLOCK candidates whose weights ``buf`` holds, on the section
     of rows ``start..stop-1``: into ``costs[j]``, ``status[j]`` (pair_kernel's codes)
     and ``counts[j]`` (steps with an active bound, Riccati passes as the scalar
-    kernel counts them)."""
+    kernel counts them). J and the ride sums count the rows from ``start + first_row``
+    on; ``ride`` is None (pruned at compile time) or the (P, S, 6) ride sums, lane j
+    adding into ``ride[first + j, s]`` (as :func:`~lat_sim.closed_loop.pair_kernel.
+    simulate_pair` does)."""
     L = BLOCK
     n = v_plan.shape[1]
     q0, q1, q2, q3, qr = dq[0], dq[1], dq[2], dq[3], dq[4]
@@ -93,20 +96,29 @@ def simulate_block(  # type: ignore[no-untyped-def]
         status[j] = OK
     # The first step's plan starts from an empty working set.
     taus[:, :] = 0.0
-    first = taus[0]
+    first_plan = taus[0]
+    counted_from = start + first_row
     for k in range(start, stop):
         # Stage cost of row k against the true centreline (eq. 11).
         rt0 = ref_true[k, 0]
         rt1 = ref_true[k, 1]
         rt2 = ref_true[k, 2]
-        for j in range(L):
-            x0 = sim[_XS0 * L + j]
-            e1 = sim[_XS1 * L + j] - rt0
-            e2 = sim[_XS2 * L + j] - rt1
-            e3 = sim[_XS3 * L + j] - rt2
-            sim[_COST * L + j] += q0 * x0 * x0 + q1 * e1 * e1 + q2 * e2 * e2 + q3 * e3 * e3
+        if k >= counted_from:
+            for j in range(L):
+                x0 = sim[_XS0 * L + j]
+                e1 = sim[_XS1 * L + j] - rt0
+                e2 = sim[_XS2 * L + j] - rt1
+                e3 = sim[_XS3 * L + j] - rt2
+                sim[_COST * L + j] += q0 * x0 * x0 + q1 * e1 * e1 + q2 * e2 * e2 + q3 * e3 * e3
         if k == stop - 1:
             break  # the last row has a state but no input
+        if ride is not None:
+            if k >= counted_from:
+                for j in range(L):
+                    add_ride_row(
+                        ride, first + j, s, sim[_XS0 * L + j], sim[_XS2 * L + j],
+                        sim[_XS3 * L + j], v_sim[k], v_sim[k + 1], ts, offset_limit,
+                    )  # fmt: skip
         left = 0
         for j in range(L):
             if sim[_ALIVE * L + j] != 0.0:
@@ -145,8 +157,8 @@ def simulate_block(  # type: ignore[no-untyped-def]
             # The reference clips the solver's plan to the box (mpc.plan_step); the
             # next step starts from this active set, one step on.
             for j in range(L):
-                sim[_U0 * L + j] = min(max(first[U * L + j], lo), hi)
-                sim[_ACTIVE * L + j] = 1.0 if first[FIX * L + j] != 0.0 else 0.0
+                sim[_U0 * L + j] = min(max(first_plan[U * L + j], lo), hi)
+                sim[_ACTIVE * L + j] = 1.0 if first_plan[FIX * L + j] != 0.0 else 0.0
             for tau in range(n - 1):
                 gt = taus[tau]
                 gn = taus[tau + 1]
@@ -169,9 +181,11 @@ def simulate_block(  # type: ignore[no-untyped-def]
         # J's input term and the simulation step along the true centreline (eq. 10-11).
         a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, D0 = step_model(v_sim[k], ts)
         dz = D0 * rt0
+        # Before the settled rows the input term is 0 (the lane loop stays branch-free).
+        qr_k = qr if k >= counted_from else 0.0
         for j in range(L):
             u0 = sim[_U0 * L + j]
-            sim[_COST * L + j] += qr * u0 * u0
+            sim[_COST * L + j] += qr_k * u0 * u0
             x0 = sim[_XS0 * L + j]
             x1 = sim[_XS1 * L + j]
             x2 = sim[_XS2 * L + j]
@@ -192,11 +206,13 @@ def simulate_block(  # type: ignore[no-untyped-def]
 @njit(cache=True, parallel=True, error_model="numpy")
 def population_kernel_blocks(  # type: ignore[no-untyped-def]
     cfps, dq, item_section, item_block, offsets, x_init, ts, lo, hi, v_plan, ref_plan,
-    delta_d, v_sim, ref_true, costs, status, counts,
+    delta_d, v_sim, ref_true, costs, status, counts, first_rows, ride, offset_limit,
 ):  # fmt: skip
     """All (section, candidate block) work items in the given order (longest section
     first, so the threads finish together), in parallel. ``cfps`` (B * BLOCK, 6) is
-    the population padded to whole blocks; the outputs are (B * BLOCK, S)."""
+    the population padded to whole blocks; the outputs are (B * BLOCK, S);
+    ``first_rows`` (S,) the rows J leaves out per section, ``ride`` None or the
+    (B * BLOCK, S, 6) ride sums, zeroed by the caller."""
     n = v_plan.shape[1]
     for i in prange(item_section.shape[0]):
         s = item_section[i]
@@ -208,7 +224,8 @@ def population_kernel_blocks(  # type: ignore[no-untyped-def]
         cnt = np.empty((BLOCK, 2), dtype=np.int64)
         simulate_block(
             buf, taus, rows, dq, offsets[s], offsets[s + 1], x_init[s], ts[s], lo[s], hi[s],
-            v_plan, ref_plan, delta_d, v_sim, ref_true, cost, st, cnt,
+            v_plan, ref_plan, delta_d, v_sim, ref_true, cost, st, cnt, first_rows[s], ride,
+            first, s, offset_limit,
         )  # fmt: skip
         for j in range(BLOCK):
             costs[first + j, s] = cost[j]

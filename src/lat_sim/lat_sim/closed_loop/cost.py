@@ -2,9 +2,20 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from lat_planner.weights import DesiredCostFunctionParameters
 from numpy.typing import NDArray
+
+
+def settle_rows(settle_s: float, ts: float) -> int:
+    """Rows J leaves out at the start of a section with ``--settle settle_s`` (s): the rows
+    k with ``k Ts < settle_s`` (the closed loop still runs them; 0 s, the paper's J, leaves
+    none out). A tolerance of 1e-9 rows keeps ``2.0 / 0.05`` at 40 rows, not 41."""
+    if not (math.isfinite(settle_s) and settle_s >= 0.0):
+        raise ValueError(f"the settle time must be a number >= 0 s, got {settle_s!r}")
+    return max(0, math.ceil(settle_s / ts - 1e-9))
 
 
 def stage_costs(
@@ -39,12 +50,14 @@ def closed_loop_cost(
     desired: NDArray[np.float64],
     inputs: NDArray[np.float64],
     dcfp: DesiredCostFunctionParameters,
+    first_row: int = 0,
 ) -> float:
     """J_w = sum_{k=0}^{M-1} ||x_k - x_des_k||^2_Q + sum_{k=0}^{M-2} R u*_k^2.
 
     ``states`` and ``desired`` have M rows, ``inputs`` M-1 (the last row of a
-    section has a state but no input).
+    section has a state but no input). ``first_row`` (:func:`settle_rows`): the sums
+    start at k = first_row instead of 0.
     """
     # Overflow shows as an infinite J, which the evaluator reports; no warnings.
     with np.errstate(over="ignore", invalid="ignore"):
-        return float(np.sum(stage_costs(states, desired, inputs, dcfp)))
+        return float(np.sum(stage_costs(states, desired, inputs, dcfp)[first_row:]))

@@ -19,9 +19,11 @@ for Ts seconds, and each is a step a ROS replay publishes):
 
 Statistics pool the rows of all sections given: ``rms(x) = sqrt(mean(x^2))``,
 ``p95_abs(x) = percentile(|x|, 95)`` (numpy's default linear interpolation
-between order statistics), of the simulated values, the desired values and
-the error (simulated minus desired); the peak ``max |d_k|``; and the time
-outside ``+-offset_limit_m``, ``Ts * #{k : |d_k| > limit}`` (s).
+between order statistics), ``peak_abs(x) = max |x|``, of the simulated values,
+the desired values and the error (simulated minus desired); the peak
+``max |d_k|``; and the time outside ``+-offset_limit_m``,
+``Ts * #{k : |d_k| > limit}`` (s). With ``--settle`` the rows J leaves out are
+left out here too (:func:`settled`), so the figures and J describe the same rows.
 """
 
 from __future__ import annotations
@@ -121,6 +123,21 @@ def section_dynamics(section: PreparedSection, result: ClosedLoopResult) -> Sect
     )
 
 
+def settled(drive: SectionDynamics, first_row: int) -> SectionDynamics:
+    """``drive`` without its first ``first_row`` rows (those J leaves out with ``--settle``;
+    :func:`lat_sim.closed_loop.cost.settle_rows`); at least one row is kept."""
+    if first_row <= 0:
+        return drive
+    if first_row >= drive.rows:
+        raise ValueError(
+            f"section {drive.name!r}: the settle time leaves out {first_row} of its "
+            f"{drive.rows} rows; none would be left"
+        )
+    return SectionDynamics(
+        drive.name, drive.ts, *(np.asarray(values)[first_row:] for values in drive[2:])
+    )
+
+
 def rms(values: NDArray[np.float64]) -> float:
     """``sqrt(mean(x^2))``."""
     return float(np.sqrt(np.mean(np.square(values))))
@@ -140,6 +157,7 @@ class SignalComparison(NamedTuple):
     error_p95_abs: float
     desired_rms: float
     desired_p95_abs: float
+    peak_abs: float  # max |x| of the simulated signal
 
     @classmethod
     def of(cls, simulated: NDArray[np.float64], desired: NDArray[np.float64]) -> SignalComparison:
@@ -151,6 +169,7 @@ class SignalComparison(NamedTuple):
             error_p95_abs=p95_abs(error),
             desired_rms=rms(desired),
             desired_p95_abs=p95_abs(desired),
+            peak_abs=float(np.max(np.abs(simulated))),
         )
 
 

@@ -36,11 +36,15 @@ class Evaluation(NamedTuple):
 
 
 def section_cost(
-    name: str, result: ClosedLoopResult, dcfp: DesiredCostFunctionParameters
+    name: str,
+    result: ClosedLoopResult,
+    dcfp: DesiredCostFunctionParameters,
+    first_row: int = 0,
 ) -> SectionCost:
-    """J of one section's closed loop (paper eq. 11); a non-finite J is an error naming
-    the section (the closed loop diverged), never a number that poisons a sum."""
-    cost = closed_loop_cost(result.states, result.desired, result.inputs, dcfp)
+    """J of one section's closed loop (paper eq. 11) from row ``first_row`` on
+    (``--settle``, :func:`lat_sim.closed_loop.cost.settle_rows`); a non-finite J is an
+    error naming the section (the closed loop diverged), never a number that poisons a sum."""
+    cost = closed_loop_cost(result.states, result.desired, result.inputs, dcfp, first_row)
     if not math.isfinite(cost):
         raise EvaluationError(
             f"section {name!r}: cost J is not finite ({cost!r}); the closed loop diverged"

@@ -40,6 +40,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -51,17 +52,28 @@ from lat_planner.weights import (
 from numpy.typing import ArrayLike, NDArray
 
 from lat_sim.closed_loop.block_kernel import population_kernel_blocks
+from lat_sim.closed_loop.cost import settle_rows
+from lat_sim.closed_loop.driving_dynamics import OFFSET_LIMIT_M
 from lat_sim.closed_loop.evaluation import Evaluation, SectionCost
 from lat_sim.closed_loop.pair_kernel import (
     ACTIVE_SET_FAILED,
     NOT_FINITE,
     population_kernel_pairs,
 )
+from lat_sim.closed_loop.ride_limits import RIDE_SUMS
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.structured_qp_block import BLOCK
 from lat_sim.errors import EvaluationError
 
 _NO_BREAKPOINTS = np.empty(0)
+
+
+class PopulationRide(NamedTuple):
+    """J and the ride sums of a population (:meth:`FastEvaluator.evaluate_population_ride`)."""
+
+    costs: NDArray[np.float64]  # (P, S) J per section, +inf where the loop diverged
+    ride: NDArray[np.float64]  # (P, S, 6) ride sums (ride_limits.RIDE_SUMS)
+    rows: NDArray[np.int64]  # (S,) driving-dynamics rows each section's sums count
 
 
 @dataclass(frozen=True)
@@ -176,8 +188,12 @@ class FastEvaluator:
         return_counts: bool = False,
         kernel: str = "block",
         speed_breakpoints: Sequence[float] | None = None,
+        settle_s: float = 0.0,
     ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         """Per-section J (eq. 11) of each candidate, shape (P, S).
+
+        ``settle_s`` (``--settle``): J leaves out the first rows of every section
+        (:func:`lat_sim.closed_loop.cost.settle_rows`); the loop still runs them.
 
         ``cfps`` is (P, 6): ``(w_d, w_theta, w_kappa, w_kappa_dot, w_kappa_ddot,
         beta)`` per row. A diverged closed loop gives ``+inf``. With
@@ -192,60 +208,109 @@ class FastEvaluator:
         ``w_kappa_ddot, beta``; they run in the pair kernel (the block kernel's lanes
         share constant weights per tau).
         """
-        if speed_breakpoints is not None:
-            return self._evaluate_schedules(cfps, dcfp, speed_breakpoints, return_counts)
-        cfp_array = _check_cfps(cfps)
-        dq = _dcfp_array(dcfp)
-        if kernel == "block":
-            costs, status, counts = self._run_blocks(cfp_array, dq)
-        elif kernel == "pair":
-            costs, status, counts = self._run_pairs(cfp_array, dq)
-        else:
-            raise ValueError(f"unknown kernel {kernel!r}; choose block or pair")
-        return self._finish(costs, status, counts, list(cfp_array), dcfp, return_counts)
-
-    def _finish(
-        self,
-        costs: NDArray[np.float64],
-        status: NDArray[np.int64],
-        counts: NDArray[np.int64],
-        candidates: Sequence[NDArray[np.float64] | SpeedScheduledCFP],
-        dcfp: DesiredCostFunctionParameters | Sequence[float],
-        return_counts: bool,
-    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-        """The kernel's costs made final: a pair whose active set failed recomputed by
-        the reference evaluator, a diverged one +inf."""
-        for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
-            costs[p, s] = _reference_cost(self.section(s), candidates[p], dcfp)
-        costs[status == NOT_FINITE] = np.inf
-        costs[~np.isfinite(costs)] = np.inf
+        run = self._run(cfps, dcfp, kernel, speed_breakpoints, settle_s, None)
         if return_counts:
-            return costs, counts[:, :, 0], counts[:, :, 1]
-        return costs
+            return run.costs, run.counts[:, :, 0], run.counts[:, :, 1]
+        return run.costs
 
-    def _evaluate_schedules(
+    def evaluate_population_ride(
         self,
         cfps: ArrayLike,
         dcfp: DesiredCostFunctionParameters | Sequence[float],
-        speed_breakpoints: Sequence[float],
-        return_counts: bool,
-    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-        schedules = _check_schedules(cfps, speed_breakpoints)
-        k = len(speed_breakpoints)
-        rows = np.array([s.as_tuple()[k:] for s in schedules])  # 4 K + 2
-        log_weights = np.ascontiguousarray(np.log(rows[:, : 4 * k]).reshape(-1, 4, k))
-        # The pair kernel reads w_kappa_ddot and beta from columns 4 and 5.
-        constant = np.ones((len(schedules), 6))
-        constant[:, 4:] = rows[:, 4 * k :]
-        breakpoints = np.ascontiguousarray(schedules[0].speed_breakpoints, dtype=np.float64)
-        costs, status, counts = self._run_pairs(
-            constant, _dcfp_array(dcfp), breakpoints, log_weights
-        )
-        return self._finish(costs, status, counts, schedules, dcfp, return_counts)
+        *,
+        kernel: str = "block",
+        speed_breakpoints: Sequence[float] | None = None,
+        settle_s: float = 0.0,
+        offset_limit_m: float = OFFSET_LIMIT_M,
+    ) -> PopulationRide:
+        """J (as :meth:`evaluate_population`) and, beside it, the ride sums of every
+        (candidate, section) (:data:`lat_sim.closed_loop.ride_limits.RIDE_SUMS`, over the
+        driving-dynamics rows J counts): the kernels' specialisation with the sums
+        compiled in (without limits the tuner calls :meth:`evaluate_population`, which
+        has none of their cost). ``offset_limit_m``: the band of the count outside it."""
+        if not offset_limit_m > 0.0:
+            raise ValueError(f"the offset limit must be > 0 m, got {offset_limit_m!r}")
+        run = self._run(cfps, dcfp, kernel, speed_breakpoints, settle_s, offset_limit_m)
+        ride = run.ride if run.ride is not None else np.full((*run.costs.shape, 6), np.nan)
+        return PopulationRide(run.costs, ride, self.steps - 1 - run.first_rows)
+
+    def first_rows(self, settle_s: float) -> NDArray[np.int64]:
+        """Rows J leaves out per section with ``settle_s``; ValueError naming a section that
+        would keep no driving-dynamics row."""
+        rows = np.array([settle_rows(settle_s, float(ts)) for ts in self.ts], dtype=np.int64)
+        for name, first, steps, ts in zip(self.names, rows, self.steps, self.ts, strict=True):
+            if first > steps - 2:
+                raise ValueError(
+                    f"--settle {settle_s:g} s leaves no row of section {name!r} "
+                    f"({steps} rows of {float(ts):g} s): give a shorter settle time"
+                )
+        return rows
+
+    def _run(
+        self,
+        cfps: ArrayLike,
+        dcfp: DesiredCostFunctionParameters | Sequence[float],
+        kernel: str,
+        speed_breakpoints: Sequence[float] | None,
+        settle_s: float,
+        offset_limit_m: float | None,
+    ) -> _KernelRun:
+        """The kernel's results made final: a pair whose active set failed recomputed by
+        the reference evaluator, a diverged one +inf. ``offset_limit_m`` None: no ride sums."""
+        first_rows = self.first_rows(settle_s)
+        limit = OFFSET_LIMIT_M if offset_limit_m is None else offset_limit_m
+        candidates: Sequence[NDArray[np.float64] | SpeedScheduledCFP]
+        if speed_breakpoints is not None:
+            schedules = _check_schedules(cfps, speed_breakpoints)
+            candidates = schedules
+            k = len(speed_breakpoints)
+            rows = np.array([s.as_tuple()[k:] for s in schedules])  # 4 K + 2
+            log_weights = np.ascontiguousarray(np.log(rows[:, : 4 * k]).reshape(-1, 4, k))
+            # The pair kernel reads w_kappa_ddot and beta from columns 4 and 5.
+            constant = np.ones((len(schedules), 6))
+            constant[:, 4:] = rows[:, 4 * k :]
+            breakpoints = np.ascontiguousarray(schedules[0].speed_breakpoints, dtype=np.float64)
+            costs, status, counts, ride = self._run_pairs(
+                constant, _dcfp_array(dcfp), first_rows, offset_limit_m is not None, limit,
+                breakpoints, log_weights,
+            )  # fmt: skip
+        else:
+            cfp_array = _check_cfps(cfps)
+            candidates = list(cfp_array)
+            dq = _dcfp_array(dcfp)
+            wanted = offset_limit_m is not None
+            if kernel == "block":
+                costs, status, counts, ride = self._run_blocks(
+                    cfp_array, dq, first_rows, wanted, limit
+                )
+            elif kernel == "pair":
+                costs, status, counts, ride = self._run_pairs(
+                    cfp_array, dq, first_rows, wanted, limit
+                )
+            else:
+                raise ValueError(f"unknown kernel {kernel!r}; choose block or pair")
+        for p, s in zip(*np.nonzero(status == ACTIVE_SET_FAILED), strict=True):
+            costs[p, s], sums = _reference_cost(
+                self.section(s), candidates[p], dcfp, int(first_rows[s]), limit
+            )
+            if ride is not None:
+                ride[p, s] = sums
+        costs[status == NOT_FINITE] = np.inf
+        costs[~np.isfinite(costs)] = np.inf
+        if ride is not None:
+            ride[~np.isfinite(costs)] = np.nan
+        return _KernelRun(costs, counts, ride, first_rows)
 
     def _run_blocks(
-        self, cfp_array: NDArray[np.float64], dq: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        self,
+        cfp_array: NDArray[np.float64],
+        dq: NDArray[np.float64],
+        first_rows: NDArray[np.int64],
+        ride_wanted: bool,
+        offset_limit_m: float,
+    ) -> tuple[
+        NDArray[np.float64], NDArray[np.int64], NDArray[np.int64], NDArray[np.float64] | None
+    ]:
         n_pop, n_sec = cfp_array.shape[0], len(self.names)
         n_blocks = -(-n_pop // BLOCK)
         # Padding lanes repeat the last candidate (valid numbers); their results are dropped.
@@ -258,51 +323,70 @@ class FastEvaluator:
         costs = np.empty((n_blocks * BLOCK, n_sec))
         status = np.zeros((n_blocks * BLOCK, n_sec), dtype=np.int64)
         counts = np.zeros((n_blocks * BLOCK, n_sec, 2), dtype=np.int64)
+        # None compiles the kernel without the ride sums (its own specialisation).
+        ride = np.zeros((n_blocks * BLOCK, n_sec, len(RIDE_SUMS))) if ride_wanted else None
         with numba.parallel_chunksize(1):
             population_kernel_blocks(
                 padded, dq, item_section, item_block, self.offsets, self.x_init, self.ts,
                 self.u_min, self.u_max, self.v_plan, self.ref_plan, self.delta_d, self.v_sim,
-                self.ref_true, costs, status, counts,
+                self.ref_true, costs, status, counts, first_rows, ride, offset_limit_m,
             )  # fmt: skip
-        return costs[:n_pop], status[:n_pop], counts[:n_pop]
+        return (
+            costs[:n_pop],
+            status[:n_pop],
+            counts[:n_pop],
+            None if ride is None else ride[:n_pop],
+        )
 
     def _run_pairs(
         self,
         cfp_array: NDArray[np.float64],
         dq: NDArray[np.float64],
+        first_rows: NDArray[np.int64],
+        ride_wanted: bool,
+        offset_limit_m: float,
         breakpoints: NDArray[np.float64] = _NO_BREAKPOINTS,
         log_weights: NDArray[np.float64] | None = None,
-    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+    ) -> tuple[
+        NDArray[np.float64], NDArray[np.int64], NDArray[np.int64], NDArray[np.float64] | None
+    ]:
         n_pop, n_sec = cfp_array.shape[0], len(self.names)
         if log_weights is None:
             log_weights = np.empty((n_pop, 4, 0))
         costs = np.empty((n_pop, n_sec))
         status = np.zeros((n_pop, n_sec), dtype=np.int64)
         counts = np.zeros((n_pop, n_sec, 2), dtype=np.int64)
+        ride = np.zeros((n_pop, n_sec, len(RIDE_SUMS))) if ride_wanted else None
         # Pairs ordered longest section first, so the threads finish together.
         order = (np.arange(n_pop)[None, :] * n_sec + self.by_length[:, None]).ravel()
         with numba.parallel_chunksize(1):
             population_kernel_pairs(
                 cfp_array, dq, order, self.offsets, self.x_init, self.ts, self.u_min,
                 self.u_max, self.v_plan, self.ref_plan, self.delta_d, self.v_sim,
-                self.ref_true, costs, status, counts, breakpoints, log_weights,
+                self.ref_true, costs, status, counts, breakpoints, log_weights, first_rows,
+                ride, offset_limit_m,
             )  # fmt: skip
-        return costs, status, counts
+        return costs, status, counts, ride
 
     def evaluate(
         self,
         cfp: CostFunctionParameters | SpeedScheduledCFP | Sequence[float],
         dcfp: DesiredCostFunctionParameters | Sequence[float],
+        settle_s: float = 0.0,
     ) -> Evaluation:
         """J of one CFP, as :func:`lat_sim.closed_loop.evaluators.evaluate_reference` returns it."""
         start = time.perf_counter()
         if isinstance(cfp, SpeedScheduledCFP):
             k = cfp.breakpoint_count
             row = np.array([cfp.as_tuple()[k:]], dtype=np.float64)
-            costs = self.evaluate_population(row, dcfp, speed_breakpoints=cfp.speed_breakpoints)[0]
+            costs = self.evaluate_population(
+                row, dcfp, speed_breakpoints=cfp.speed_breakpoints, settle_s=settle_s
+            )[0]
         else:
             values = cfp.as_tuple() if isinstance(cfp, CostFunctionParameters) else tuple(cfp)
-            costs = self.evaluate_population(np.array([values], dtype=np.float64), dcfp)[0]
+            costs = self.evaluate_population(
+                np.array([values], dtype=np.float64), dcfp, settle_s=settle_s
+            )[0]
         result = []
         for name, steps, cost in zip(self.names, self.steps, costs, strict=True):
             if not math.isfinite(cost):
@@ -353,15 +437,26 @@ def _dcfp_array(dcfp: DesiredCostFunctionParameters | Sequence[float]) -> NDArra
     return np.array(dcfp.as_tuple(), dtype=np.float64)
 
 
+class _KernelRun(NamedTuple):
+    costs: NDArray[np.float64]  # (P, S)
+    counts: NDArray[np.int64]  # (P, S, 2)
+    ride: NDArray[np.float64] | None  # (P, S, 6)
+    first_rows: NDArray[np.int64]  # (S,)
+
+
 def _reference_cost(
     section: PreparedSection,
     cfp_row: NDArray[np.float64] | SpeedScheduledCFP,
     dcfp: DesiredCostFunctionParameters | Sequence[float],
-) -> float:
-    """Fallback for a pair whose active-set method did not converge."""
+    first_row: int,
+    offset_limit_m: float,
+) -> tuple[float, NDArray[np.float64]]:
+    """Fallback for a pair whose active-set method did not converge: J and the ride sums."""
     from lat_planner.qp_solver import OsqpSolver
 
     from lat_sim.closed_loop.cost import closed_loop_cost
+    from lat_sim.closed_loop.driving_dynamics import section_dynamics, settled
+    from lat_sim.closed_loop.ride_limits import sums_of_drive
     from lat_sim.closed_loop.simulation import simulate_section
 
     if not isinstance(dcfp, DesiredCostFunctionParameters):
@@ -374,8 +469,12 @@ def _reference_cost(
     try:
         result = simulate_section(section, cfp, OsqpSolver())
     except EvaluationError:
-        return math.inf
-    return closed_loop_cost(result.states, result.desired, result.inputs, dcfp)
+        return math.inf, np.full(len(RIDE_SUMS), np.nan)
+    drive = settled(section_dynamics(section, result), first_row)
+    return (
+        closed_loop_cost(result.states, result.desired, result.inputs, dcfp, first_row),
+        sums_of_drive(drive, offset_limit_m),
+    )
 
 
 def _as_evaluator(sections: Sequence[PreparedSection] | FastEvaluator) -> FastEvaluator:
@@ -400,6 +499,7 @@ def evaluate_fast(
     sections: Sequence[PreparedSection] | FastEvaluator,
     cfp: CostFunctionParameters | SpeedScheduledCFP | Sequence[float],
     dcfp: DesiredCostFunctionParameters | Sequence[float],
+    settle_s: float = 0.0,
 ) -> Evaluation:
     """J of ``cfp`` summed over ``sections``; same result as ``evaluate_reference``."""
-    return _as_evaluator(sections).evaluate(cfp, dcfp)
+    return _as_evaluator(sections).evaluate(cfp, dcfp, settle_s)

@@ -33,13 +33,40 @@ OK = 0
 ACTIVE_SET_FAILED = 1  # recomputed by the reference evaluator
 NOT_FINITE = 2  # the closed loop diverged: cost is +inf
 
+# Columns of the ride sums (lat_sim.closed_loop.ride_limits.RIDE_SUMS names them).
+_SQ_ALAT, _MAX_ALAT, _SQ_JLAT, _MAX_JLAT, _MAX_D, _OUTSIDE = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True)
+def add_ride_row(ride, p, s, x0, x2, x3, v, v_next, ts, offset_limit):  # type: ignore[no-untyped-def]
+    """Row k's driving dynamics (lat_sim.closed_loop.driving_dynamics, same operations)
+    into ``ride[p, s]``: a_lat = v^2 kappa, j_lat = 2 v a kappa + v^2 kappa_dot with
+    a = (v_{k+1} - v_k) / Ts, the offset d."""
+    a = (v_next - v) / ts
+    vv = v * v
+    a_lat = vv * x2
+    j_lat = 2.0 * v * a * x2 + vv * x3
+    ride[p, s, _SQ_ALAT] += a_lat * a_lat
+    ride[p, s, _MAX_ALAT] = max(ride[p, s, _MAX_ALAT], abs(a_lat))
+    ride[p, s, _SQ_JLAT] += j_lat * j_lat
+    ride[p, s, _MAX_JLAT] = max(ride[p, s, _MAX_JLAT], abs(j_lat))
+    ride[p, s, _MAX_D] = max(ride[p, s, _MAX_D], abs(x0))
+    if abs(x0) > offset_limit:
+        ride[p, s, _OUTSIDE] += 1.0
+
 
 @njit(cache=True)
 def simulate_pair(  # type: ignore[no-untyped-def]
     cfp, dq, start, stop, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true, counts,
-    breakpoints, log_weights,
+    breakpoints, log_weights, first_row, ride, p, s, offset_limit,
 ):  # fmt: skip
     """J of one candidate on one section (eq. 10-11); returns (J, status).
+
+    J sums the rows ``k >= start + first_row`` (``--settle``: the loop runs the rows
+    before, J leaves them out). ``ride``: None (compiled without it: numba prunes the
+    branches on an argument that is None), or (P, S, 6) ride sums; row k of the
+    driving dynamics (k = first_row..M-2) is added to ``ride[p, s]``, with
+    ``offset_limit`` (m) for the count outside the band.
 
     ``counts[0]`` receives the number of steps whose plan has an active
     bound, ``counts[1]`` the number of Riccati passes. With K > 0
@@ -65,14 +92,20 @@ def simulate_pair(  # type: ignore[no-untyped-def]
     constrained = 0
     passes = 0
     status = OK
+    counted_from = start + first_row
     for k in range(start, stop):
+        counted = k >= counted_from
         # Stage cost of row k against the true centreline (eq. 11).
-        e1 = x1 - ref_true[k, 0]
-        e2 = x2 - ref_true[k, 1]
-        e3 = x3 - ref_true[k, 2]
-        cost += q0 * x0 * x0 + q1 * e1 * e1 + q2 * e2 * e2 + q3 * e3 * e3
+        if counted:
+            e1 = x1 - ref_true[k, 0]
+            e2 = x2 - ref_true[k, 1]
+            e3 = x3 - ref_true[k, 2]
+            cost += q0 * x0 * x0 + q1 * e1 * e1 + q2 * e2 * e2 + q3 * e3 * e3
         if k == stop - 1:
             break  # the last row has a state but no input
+        if ride is not None:
+            if counted:
+                add_ride_row(ride, p, s, x0, x2, x3, v_sim[k], v_sim[k + 1], ts, offset_limit)
         if not (math.isfinite(cost) and math.isfinite(x0 + x1 + x2 + x3)):
             status = NOT_FINITE
             break
@@ -128,7 +161,8 @@ def simulate_pair(  # type: ignore[no-untyped-def]
             passes += 1
             g = gains[0]
             u0 = g[4] - (g[0] * xk[0] + g[1] * x1 + g[2] * x2 + g[3] * x3)
-        cost += qr * u0 * u0
+        if counted:
+            cost += qr * u0 * u0
         # Simulation step along the true centreline (eq. 10).
         a01, a02, a03, a12, a13, a23, B0, B1, B2, B3, D0 = step_model(v_sim[k], ts)
         y0 = x0 + a01 * x1 + a02 * x2 + a03 * x3 + B0 * u0 + D0 * ref_true[k, 0]
@@ -146,10 +180,12 @@ def simulate_pair(  # type: ignore[no-untyped-def]
 @njit(cache=True, parallel=True)
 def population_kernel_pairs(  # type: ignore[no-untyped-def]
     cfps, dq, order, offsets, x_init, ts, lo, hi, v_plan, ref_plan, delta_d, v_sim, ref_true,
-    costs, status, counts, breakpoints, log_weights,
+    costs, status, counts, breakpoints, log_weights, first_rows, ride, offset_limit,
 ):  # fmt: skip
     """All (candidate, section) pairs in ``order`` (longest first), in parallel;
-    ``log_weights`` (P, 4, K) the candidates' schedules (K = 0: constant weights)."""
+    ``log_weights`` (P, 4, K) the candidates' schedules (K = 0: constant weights);
+    ``first_rows`` (S,) the rows J leaves out per section; ``ride`` None or the
+    (P, S, 6) ride sums, zeroed by the caller (:func:`simulate_pair`)."""
     n_sections = offsets.shape[0] - 1
     for i in prange(order.shape[0]):
         pair = order[i]
@@ -158,7 +194,7 @@ def population_kernel_pairs(  # type: ignore[no-untyped-def]
         cost, st = simulate_pair(
             cfps[p], dq, offsets[s], offsets[s + 1], x_init[s], ts[s], lo[s], hi[s],
             v_plan, ref_plan, delta_d, v_sim, ref_true, counts[p, s], breakpoints,
-            log_weights[p],
+            log_weights[p], first_rows[s], ride, p, s, offset_limit,
         )  # fmt: skip
         costs[p, s] = cost
         status[p, s] = st
