@@ -20,18 +20,22 @@ import numpy as np
 from lat_planner.planner_parameters import PlannerParameters, parameters_yaml
 from lat_planner.vehicle_model import STATE_NAMES
 from lat_planner.weights import CostFunctionParameters, SpeedScheduledCFP
+from lat_sim.closed_loop.cost import settle_rows
 from lat_sim.closed_loop.driving_dynamics import (
     OFFSET_LIMIT_M,
     PERCENTILE,
     SectionDynamics,
     driving_dynamics,
     section_dynamics,
+    settled,
 )
 from lat_sim.closed_loop.evaluators import evaluate
+from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
 
 from lat_tuner.data import TuningData, fingerprint
+from lat_tuner.limits_report import add_limits, draw_limit_lines, limits_markdown
 from lat_tuner.search.problem import scaled_like
 from lat_tuner.search.settings import METHODS
 from lat_tuner.tune import TuneResult
@@ -99,8 +103,8 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
     for label, sections in (("train", data.train), ("test", data.test)):
         if not sections:
             continue
-        before = evaluate(sections, baseline, dcfp, evaluator).total_cost
-        after = evaluate(sections, tuned, dcfp, evaluator).total_cost
+        before = evaluate(sections, baseline, dcfp, evaluator, result.settle_s).total_cost
+        after = evaluate(sections, tuned, dcfp, evaluator, result.settle_s).total_cost
         costs[label] = {
             "dcfp_planner": before,
             "tuned_planner": after,
@@ -125,6 +129,7 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
         },
         "history": [g._asdict() for g in outcome.history],
         "runtime_s": result.wall_time_s,
+        "settle_s": result.settle_s,
         "seed": result.settings.seed,
         "backend": result.backend,
         "cost_evaluator": evaluator,
@@ -153,12 +158,17 @@ def closed_loops(
 
 
 def section_drives(
-    sections: Sequence[PreparedSection], runs: dict[str, list[ClosedLoopResult]]
+    sections: Sequence[PreparedSection],
+    runs: dict[str, list[ClosedLoopResult]],
+    settle_s: float = 0.0,
 ) -> dict[str, list[SectionDynamics]]:
     """Each planner's per-row driving dynamics, one per section (``runs``: planner ->
-    its closed loops of ``sections``, in order)."""
+    its closed loops of ``sections``, in order), from the rows J counts (``--settle``)."""
     return {
-        planner: [section_dynamics(s, r) for s, r in zip(sections, results, strict=True)]
+        planner: [
+            settled(section_dynamics(s, r), settle_rows(settle_s, s.ts))
+            for s, r in zip(sections, results, strict=True)
+        ]
         for planner, results in runs.items()
     }
 
@@ -314,6 +324,8 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
     dynamics = report.get("driving_dynamics")
     if dynamics:
         text += dynamics_markdown(dynamics)
+    if report.get("limits"):
+        text += limits_markdown(report, _table)
     schedule = report.get("speed_schedule")
     if schedule:
         text += schedule_markdown(schedule)
@@ -392,8 +404,10 @@ def plot_driving_dynamics(
     dcfp_drive: SectionDynamics,
     tuned_drive: SectionDynamics,
     split: str,
+    limits: Sequence[RideLimit] = (),
 ) -> None:
-    """Lateral acceleration and jerk over time of one section: desired, DCFP planner, tuned."""
+    """Lateral acceleration and jerk over time of one section: desired, DCFP planner, tuned;
+    with ``limits`` (``--limit``) their lines on the a_lat and j_lat axes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -418,6 +432,7 @@ def plot_driving_dynamics(
         axis.plot(t, getattr(tuned_drive, simulated), color="#33a02c", label="tuned planner")
         axis.set_ylabel(label)
         axis.grid(True, alpha=0.3)
+    draw_limit_lines(axes, limits)
     note = "" if split == "test" else ", no test set"
     axes[0].set_title(f"Driving dynamics, longest {split} section {section.name}{note}")
     axes[0].legend(loc="upper right", fontsize="small")
@@ -519,13 +534,16 @@ def write_outputs(
         if sections
     }
     drives = {
-        split: section_drives(splits[split], by_planner) for split, by_planner in runs.items()
+        split: section_drives(splits[split], by_planner, result.settle_s)
+        for split, by_planner in runs.items()
     }
     dynamics: dict[str, object] = {"definitions": DYNAMICS_DEFINITIONS}
     dynamics.update(
         {split: dynamics_summary(drives[split]) if split in drives else None for split in splits}
     )
     report["driving_dynamics"] = dynamics
+    if result.limits:
+        add_limits(report, result, drives)
     if data.test:
         report["deviations"] = {
             planner: state_deviations(runs["test"][planner]) for planner in PLANNERS
@@ -551,6 +569,7 @@ def write_outputs(
             drives[split]["dcfp_planner"][longest],
             drives[split]["tuned_planner"][longest],
             split,
+            result.limits,
         )
         report["plots"].append(DYNAMICS_PLOT)
         dynamics["plot"] = {

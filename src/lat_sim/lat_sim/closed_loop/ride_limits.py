@@ -68,16 +68,16 @@ def parse_limit(text: str) -> RideLimit:
     name = name.strip()
     valid = ", ".join(LIMIT_NAMES)
     if not sep or not name:
-        raise ValueError(f"--limit {text!r}: give NAME=VALUE with NAME one of {valid}")
+        raise ValueError(f"limit {text!r}: give NAME=VALUE with NAME one of {valid}")
     if name not in LIMIT_UNITS:
-        raise ValueError(f"--limit {text!r}: unknown figure {name!r}; valid names: {valid}")
+        raise ValueError(f"limit {text!r}: unknown figure {name!r}; valid names: {valid}")
     try:
         value = float(value_text)
     except ValueError:
-        raise ValueError(f"--limit {text!r}: {value_text.strip()!r} is not a number") from None
+        raise ValueError(f"limit {text!r}: {value_text.strip()!r} is not a number") from None
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(
-            f"--limit {text!r}: the limit must be a finite number > 0 {LIMIT_UNITS[name]}"
+            f"limit {text!r}: the limit must be a finite number > 0 {LIMIT_UNITS[name]}"
         )
     return RideLimit(name, value)
 

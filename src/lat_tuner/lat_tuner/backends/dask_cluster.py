@@ -40,8 +40,18 @@ def _build_shard(sections: list[PreparedSection], threads: int) -> object:
     return FastEvaluator.from_sections(sections)
 
 
-def _shard_costs(evaluator: object, rows: NDArray[np.float64], dcfp: tuple[float, ...]) -> NDArray:
-    return evaluator.evaluate_population(rows, dcfp)  # type: ignore[attr-defined]
+def _shard_costs(
+    evaluator: object, rows: NDArray[np.float64], dcfp: tuple[float, ...], settle_s: float
+) -> NDArray:
+    return evaluator.evaluate_population(rows, dcfp, settle_s=settle_s)  # type: ignore[attr-defined]
+
+
+def _shard_ride(
+    evaluator: object, rows: NDArray[np.float64], dcfp: tuple[float, ...], settle_s: float
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """J, ride sums, counted rows and sample times of a shard's sections (pooled later)."""
+    run = evaluator.evaluate_population_ride(rows, dcfp, settle_s=settle_s)  # type: ignore[attr-defined]
+    return run.costs, run.ride, run.rows, evaluator.ts  # type: ignore[attr-defined]
 
 
 class DaskBackend:
@@ -54,12 +64,14 @@ class DaskBackend:
         scheduler: str | None = None,
         workers: int | None = None,
         connect_timeout_s: float = 20.0,
+        settle_s: float = 0.0,
     ) -> None:
         try:
             from distributed import Client, LocalCluster
         except ImportError as err:  # pragma: no cover - a pinned dependency
             raise TunerError(f"the dask backend needs the 'distributed' package: {err}") from err
         self.dcfp = dcfp.as_tuple()
+        self.settle_s = settle_s
         self.steps_per_candidate = sum(s.steps - 1 for s in sections)
         self.cluster = None
         try:
@@ -92,23 +104,42 @@ class DaskBackend:
         self.addresses = addresses[: len(self.shards)]
         self.client.gather(self.shards)  # fail here, not in the first generation
 
-    def costs(self, cfp_rows: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _gather(self, task: object, cfp_rows: NDArray[np.float64]) -> list[object]:
+        """``task(shard, rows, dcfp, settle_s)`` on every shard's worker, results in order."""
         rows = np.ascontiguousarray(cfp_rows, dtype=np.float64)
         futures = [
             self.client.submit(
-                _shard_costs,
+                task,
                 shard,
                 rows,
                 self.dcfp,
+                self.settle_s,
                 workers=[address],
                 allow_other_workers=False,
                 pure=False,
             )
             for shard, address in zip(self.shards, self.addresses, strict=True)
         ]
-        per_shard = self.client.gather(futures)
+        return list(self.client.gather(futures))
+
+    def costs(self, cfp_rows: NDArray[np.float64]) -> NDArray[np.float64]:
+        per_shard = self._gather(_shard_costs, cfp_rows)
         # Sum per section in the global order, as the in-process backend does.
         return np.concatenate(per_shard, axis=1).sum(axis=1)
+
+    def costs_and_figures(
+        self, cfp_rows: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        from lat_sim.closed_loop.ride_limits import figures_from_sums
+
+        parts: list[tuple[NDArray, NDArray, NDArray, NDArray]] = self._gather(  # type: ignore[assignment]
+            _shard_ride, cfp_rows
+        )  # sections along axis 1 of J and the sums, axis 0 of the rows and times
+        costs = np.concatenate([part[0] for part in parts], axis=1)
+        ride = np.concatenate([part[1] for part in parts], axis=1)
+        rows = np.concatenate([part[2] for part in parts])
+        ts = np.concatenate([part[3] for part in parts])
+        return costs.sum(axis=1), figures_from_sums(ride, rows, ts)
 
     def close(self) -> None:
         self.client.close()

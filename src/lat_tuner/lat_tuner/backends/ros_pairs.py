@@ -42,6 +42,7 @@ class RosBackend:
         dcfp: DesiredCostFunctionParameters,
         workers: int = 1,
         timeout_s: float = 20.0,
+        settle_s: float = 0.0,
     ) -> None:
         from lat_sim.errors import SimError
         from lat_sim.ros.sim_node import (
@@ -59,6 +60,9 @@ class RosBackend:
         self.dcfp = dcfp
         self.steps_per_candidate = sum(s.steps - 1 for s in self.sections)
         self.timeout_s = timeout_s
+        from lat_tuner.backends.base import check_settle
+
+        self.first_rows = check_settle(self.sections, settle_s)
         settings = planner_parameters_for(self.sections)
         for section in self.sections:
             try:
@@ -102,8 +106,14 @@ class RosBackend:
             raise TunerError(f"planner {namespace}/lat_planner not ready: {err} {reason}") from err
 
     def _evaluate(self, pair: tuple[PlannerProcess, object, str], row: NDArray) -> float:
+        from lat_sim.closed_loop.evaluation import section_cost
         from lat_sim.errors import EvaluationError, SimError
-        from lat_sim.ros.sim_node import PlannerRefusedError, ReplayInterruptedError, replay
+        from lat_sim.ros.sim_node import (
+            PlannerRefusedError,
+            ReplayInterruptedError,
+            SectionReplay,
+            replay,
+        )
 
         process, node, name = pair
         values = {n: float(v) for n, v in zip(WEIGHT_NAMES, row[:5], strict=True)}
@@ -112,7 +122,17 @@ class RosBackend:
         if not result.successful:
             raise TunerError(f"planner {name} rejected candidate {values}: {result.reason}")
         try:
-            return replay(node, self.sections, self.dcfp, self.timeout_s).total_cost  # type: ignore[arg-type]
+            runs: list[SectionReplay] = []
+            replay(node, self.sections, self.dcfp, self.timeout_s, replays=runs)  # type: ignore[arg-type]
+            # J of the replayed closed loops from the settled rows on (--settle; 0: all).
+            return float(
+                sum(
+                    section_cost(section.name, run.result, self.dcfp, first).cost
+                    for section, run, first in zip(
+                        self.sections, runs, self.first_rows, strict=True
+                    )
+                )
+            )
         except (PlannerRefusedError, EvaluationError):
             return float("inf")  # the candidate's QP failed or its closed loop diverged
         except ReplayInterruptedError:

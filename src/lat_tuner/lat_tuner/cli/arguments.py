@@ -12,6 +12,7 @@ import argparse
 
 from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
+from lat_sim.closed_loop.ride_limits import LIMIT_NAMES, RideLimit, check_limits, parse_limit
 
 from lat_tuner.backends.base import BACKENDS
 from lat_tuner.paper_sets import SET_NAMES, paper_dcfp
@@ -227,3 +228,50 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="dask: LocalCluster workers (default: one per core); ros: planner pairs (default 1)",
     )
+
+
+def limit_argument(text: str) -> RideLimit:
+    """``NAME=VALUE``: an upper limit on a driving-dynamics figure (``--limit``)."""
+    try:
+        return parse_limit(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def settle_argument(text: str) -> float:
+    """``--settle S``: seconds >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not (value >= 0.0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds >= 0, got {text!r}")
+    return value
+
+
+def add_objective_arguments(parser: argparse.ArgumentParser) -> None:
+    """What the search minimises beside the DCFP: ``--settle`` and ``--limit``."""
+    group = parser.add_argument_group("objective (J and limits)")
+    group.add_argument(
+        "--settle",
+        type=settle_argument,
+        default=0.0,
+        metavar="S",
+        help="leave the first S seconds of every section out of J and of the limits' "
+        "figures (the closed loop still runs them; default 0, the paper's J)",
+    )
+    group.add_argument(
+        "--limit",
+        type=limit_argument,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="an upper limit on a driving-dynamics figure of the training closed loops "
+        f"(repeatable; NAME one of {', '.join(LIMIT_NAMES)}); the search ranks candidates "
+        "by Deb's feasibility rules, exit 3 if none holds them",
+    )
+
+
+def objective_limits(args: argparse.Namespace) -> tuple[RideLimit, ...]:
+    """The ``--limit`` values, canonical order; ValueError for a figure named twice."""
+    return check_limits(args.limit)

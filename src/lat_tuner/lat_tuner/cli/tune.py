@@ -4,6 +4,10 @@ Example::
 
     tune --data bags --dcfp A --seed 1 --out out/tune_A --maxiter 40
     tune --data bags --dcfp A --seed 1 --out out/tune_A_cmaes --optimizer cmaes
+    tune --data bags --dcfp A --seed 1 --out out/tune_A_comfort --limit lateral_jerk_rms=0.05
+
+Exit status: 0 done, 1 an error, 2 a bad argument, 3 no candidate holds the ``--limit``
+values on the training data (the outputs are written, marked infeasible), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -18,14 +22,17 @@ import numpy as np
 from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.data.output_folder import folder_lock
 from lat_sim.errors import SimError
 
 from lat_tuner.backends.base import check_backend_options, make_backend
 from lat_tuner.cli.arguments import (
     add_backend_arguments,
+    add_objective_arguments,
     add_search_arguments,
     dcfp_argument,
+    objective_limits,
     search_settings,
 )
 from lat_tuner.data import TuningData, check_test_fraction, load_tuning_data
@@ -39,6 +46,7 @@ from lat_tuner.tune import TuneResult, check_checkpoint, tune
 
 PROG = "lat_tuner tune"
 PROGRESS_NAMES = {"de": "DE", "cmaes": "CMA-ES"}
+EXIT_INFEASIBLE = 3  # no candidate holds the --limit values (outputs written)
 
 
 def build_parser() -> OneLineArgumentParser:
@@ -59,6 +67,7 @@ def build_parser() -> OneLineArgumentParser:
     )
     parser.add_argument("--out", required=True, type=Path, metavar="DIR")
     add_search_arguments(parser)
+    add_objective_arguments(parser)
     add_backend_arguments(parser)
     parser.add_argument(
         "--test-fraction",
@@ -191,6 +200,13 @@ def print_table(report: dict[str, object]) -> None:
         )
     tuned = report["tuned_cfp"]
     print("tuned CFP: " + ", ".join(f"{k}={v:.4g}" for k, v in tuned.items()))
+    for entry in report.get("limits") or []:
+        test = "" if entry["test"] is None else f", test {entry['test']:.4g}"
+        print(
+            f"limit {entry['name']} <= {entry['value']:g} {entry['unit']}: train "
+            f"{entry['train']:.4g} ({'held' if entry['held_train'] else 'broken'}){test}; "
+            f"DCFP planner train {entry['dcfp_planner_train']:.4g}"
+        )
 
 
 def validate(out: Path, report: dict[str, object], result: object, data: object) -> None:
@@ -231,6 +247,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         dcfp = dcfp_argument(args.dcfp)
         settings = search_settings(args)
         check_backend_options(args.backend, args.scheduler, args.workers)
+        limits = objective_limits(args)
+        if limits and args.backend == "ros":
+            raise ValueError(
+                "--limit needs each candidate's driving-dynamics figures, which the ros "
+                "backend does not give: use --backend inprocess, reference or dask"
+            )
+        if args.speed_bands and (limits or args.settle):
+            raise ValueError(
+                "--speed-bands tunes the schedule on the paper's J without limits: run it "
+                "without --limit and --settle"
+            )
         if args.test_fraction is not None:
             check_test_fraction(args.test_fraction)
         if args.speed_bands and args.validate_ros:
@@ -244,13 +271,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         lock = folder_lock(args.out, PROG)  # one tuning per --out, held to the end
         with lock:
-            return run(args, dcfp, settings)
+            return run(args, dcfp, settings, limits)
     except SimError as err:  # the lock: busy, or the folder cannot be written
         fail(PROG, str(err))
 
 
 def run(
-    args: argparse.Namespace, dcfp: DesiredCostFunctionParameters, settings: SearchSettings
+    args: argparse.Namespace,
+    dcfp: DesiredCostFunctionParameters,
+    settings: SearchSettings,
+    limits: tuple[RideLimit, ...] = (),
 ) -> int:
     """Load, tune and write the outputs (under the lock of ``--out``)."""
     checkpoint = args.out / FILE_NAME
@@ -263,9 +293,23 @@ def run(
     try:
         data = load_tuning_data(args.data, args.test_fraction, args.seed)
         if args.resume:  # before a backend (a cluster, planner nodes) is started
-            check_checkpoint(checkpoint, data.train, dcfp, settings, args.backend)
+            check_checkpoint(
+                checkpoint,
+                data.train,
+                dcfp,
+                settings,
+                args.backend,
+                settle_s=args.settle,
+                limits=limits,
+            )
         backend = make_backend(
-            args.backend, data.train, dcfp, scheduler=args.scheduler, workers=args.workers
+            args.backend,
+            data.train,
+            dcfp,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            settle_s=args.settle,
+            figures=bool(limits),
         )
     except (TunerError, SimError) as err:
         fail(PROG, str(err))
@@ -298,6 +342,8 @@ def run(
             on_generation=on_generation,
             checkpoint=checkpoint,
             resume=args.resume,
+            settle_s=args.settle,
+            limits=limits,
         )
     except KeyboardInterrupt:
         if progress is not None:
@@ -328,6 +374,9 @@ def run(
         f"({PROGRESS_NAMES[settings.optimizer]}: {result.outcome.generations} generations, "
         f"{result.outcome.evaluations} candidate evaluations, {result.wall_time_s:.1f} s)"
     )
+    if report.get("limits_held") is False:
+        warning = next(w for w in report["warnings"] if w["kind"] == "infeasible")
+        fail(PROG, f"{warning['message']} (outputs written, marked infeasible)", EXIT_INFEASIBLE)
     return 0
 
 

@@ -20,15 +20,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lat_tuner.search.checkpoint import CheckpointData, Generation, write_checkpoint
+from lat_tuner.search.feasibility import DIVERGED_COST
 from lat_tuner.search.outcome import SearchOutcome
 from lat_tuner.search.settings import CMAESSettings, DESettings, spread_converged
 from lat_tuner.search.state import SolverState
 
 OnGeneration = Callable[[Generation, NDArray[np.float64]], None]
-
-
-# What a diverged candidate costs the search: merely bad, not an error of the search.
-DIVERGED_COST = float(np.finfo(np.float64).max)
 
 
 def with_diverged_as_worst(costs: NDArray[np.float64]) -> NDArray[np.float64]:

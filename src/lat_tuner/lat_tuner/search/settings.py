@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lat_tuner.errors import SettingsError
+from lat_tuner.search.feasibility import judged_by_tol
 
 STRATEGIES = (
     "best1bin",
@@ -131,7 +132,12 @@ def spread_converged(
 
     A generation with a diverged candidate (cost the largest float: its mean
     and spread overflow to inf) has not converged, though inf <= inf holds
-    (scipy's own ``converged()`` says it has, and would end the search)."""
+    (scipy's own ``converged()`` says it has, and would end the search). With limits
+    only the feasible candidates are judged (:func:`lat_tuner.search.feasibility.
+    judged_by_tol`); a generation without one has not converged."""
+    costs = judged_by_tol(costs)
+    if costs.size == 0:
+        return False, 0.0
     with np.errstate(over="ignore", invalid="ignore"):
         mean, spread = float(np.mean(costs)), float(np.std(costs))
         converged = math.isfinite(spread) and spread <= settings.atol + settings.tol * abs(mean)
