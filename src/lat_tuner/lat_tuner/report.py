@@ -45,7 +45,8 @@ PLANNERS = ("dcfp_planner", "tuned_planner")
 DYNAMICS_PLOT = "driving_dynamics.png"
 # report.json's own statement of the definitions (README, "Driving dynamics").
 DYNAMICS_DEFINITIONS = {
-    "rows": "k = 0..M-2 of every section (the M-1 closed-loop steps, Ts each), pooled",
+    "rows": "k = 0..M-2 of every section (the M-1 closed-loop steps, Ts each), pooled; "
+    "with --settle S from k = ceil(S / Ts) on (the rows J counts)",
     "speed_mps": "v_k = v_sim[k]",
     "longitudinal_acceleration_mps2": "a_k = (v_sim[k+1] - v_sim[k]) / Ts",
     "lateral_acceleration_mps2": "v_k^2 kappa_k; desired: v_k^2 ref_true[k, 1]",
@@ -56,6 +57,7 @@ DYNAMICS_DEFINITIONS = {
     "error": "simulated minus desired",
     "rms": "sqrt(mean(x^2))",
     "p95_abs": f"numpy percentile(|x|, {PERCENTILE:g}), linear interpolation",
+    "peak_abs": "max |x| of the simulated signal",
     "peak_abs_lateral_offset_m": "max |d_k|",
     "time_outside_offset_s": "Ts * #{k : |d_k| > offset_limit_m}",
     "offset_limit_m": OFFSET_LIMIT_M,

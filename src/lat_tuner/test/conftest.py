@@ -41,7 +41,8 @@ def _recording_class(name: str, calls: list[dict[str, object]]) -> type:
             **kwargs: object,
         ) -> None:
             calls.append({"args": args, **kwargs})
-            super().__init__(sections, dcfp)  # type: ignore[arg-type]
+            settle_s = kwargs.get("settle_s", args[0] if args else 0.0)
+            super().__init__(sections, dcfp, settle_s)  # type: ignore[arg-type]
 
     Recorder.__name__ = Recorder.__qualname__ = name  # what backend_name reads
     return Recorder

@@ -47,7 +47,7 @@ def test_make_backend_passes_scheduler_to_the_dask_backend(
 ) -> None:
     backend = make_backend("dask", small_data[0], paper_dcfp("A"), scheduler="tcp://10.1.2.3:8786")
     assert backend_calls["dask"] == [
-        {"args": (), "scheduler": "tcp://10.1.2.3:8786", "workers": None}
+        {"args": (), "scheduler": "tcp://10.1.2.3:8786", "workers": None, "settle_s": 0.0}
     ]
     assert backend_name(backend) == "dask"
 
@@ -56,7 +56,7 @@ def test_make_backend_passes_workers_to_the_dask_backend(
     small_data: tuple, backend_calls: Calls
 ) -> None:
     make_backend("dask", small_data[0], paper_dcfp("A"), workers=3)
-    assert backend_calls["dask"] == [{"args": (), "scheduler": None, "workers": 3}]
+    assert backend_calls["dask"] == [{"args": (), "scheduler": None, "workers": 3, "settle_s": 0.0}]
 
 
 def test_make_backend_passes_workers_to_the_ros_backend(
@@ -64,7 +64,10 @@ def test_make_backend_passes_workers_to_the_ros_backend(
 ) -> None:
     backend = make_backend("ros", small_data[0], paper_dcfp("A"), workers=2)
     make_backend("ros", small_data[0], paper_dcfp("A"))
-    assert backend_calls["ros"] == [{"args": (), "workers": 2}, {"args": (), "workers": 1}]
+    assert backend_calls["ros"] == [
+        {"args": (), "workers": 2, "settle_s": 0.0},
+        {"args": (), "workers": 1, "settle_s": 0.0},
+    ]
     assert backend_name(backend) == "ros"
 
 

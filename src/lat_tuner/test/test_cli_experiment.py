@@ -137,10 +137,10 @@ def test_backend_options_reach_the_backend_constructors(
     experiment_cli.main(_args(prepared, tmp_path / "c", backend="ros", workers="2"))
     experiment_cli.main(_args(prepared, tmp_path / "d", backend="reference"))
     assert backend_calls["dask"] == [
-        {"args": (), "scheduler": "tcp://h:1", "workers": None},
-        {"args": (), "scheduler": None, "workers": 3},
+        {"args": (), "scheduler": "tcp://h:1", "workers": None, "settle_s": 0.0},
+        {"args": (), "scheduler": None, "workers": 3, "settle_s": 0.0},
     ]
-    assert backend_calls["ros"] == [{"args": (), "workers": 2}]
+    assert backend_calls["ros"] == [{"args": (), "workers": 2, "settle_s": 0.0}]
     assert len(backend_calls["reference"]) == 1
     summary = json.loads((tmp_path / "c" / "experiment.json").read_text())
     assert summary["backend"] == "ros"

@@ -280,7 +280,7 @@ def test_scheduler_reaches_the_dask_backend(
 ) -> None:
     tune_cli.main(_args(prepared, tmp_path / "o", backend="dask", scheduler="tcp://10.9.8.7:8786"))
     assert backend_calls["dask"] == [
-        {"args": (), "scheduler": "tcp://10.9.8.7:8786", "workers": None}
+        {"args": (), "scheduler": "tcp://10.9.8.7:8786", "workers": None, "settle_s": 0.0}
     ]
     assert _report(tmp_path / "o")["backend"] == "dask"
 
@@ -289,14 +289,14 @@ def test_workers_reach_the_dask_backend(
     prepared: Path, tmp_path: Path, backend_calls: Calls, quick_outputs: None
 ) -> None:
     tune_cli.main(_args(prepared, tmp_path / "o", backend="dask", workers="3"))
-    assert backend_calls["dask"] == [{"args": (), "scheduler": None, "workers": 3}]
+    assert backend_calls["dask"] == [{"args": (), "scheduler": None, "workers": 3, "settle_s": 0.0}]
 
 
 def test_workers_reach_the_ros_backend(
     prepared: Path, tmp_path: Path, backend_calls: Calls, quick_outputs: None
 ) -> None:
     tune_cli.main(_args(prepared, tmp_path / "o", backend="ros", workers="2"))
-    assert backend_calls["ros"] == [{"args": (), "workers": 2}]
+    assert backend_calls["ros"] == [{"args": (), "workers": 2, "settle_s": 0.0}]
     assert _report(tmp_path / "o")["backend"] == "ros"
 
 

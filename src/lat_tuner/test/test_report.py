@@ -127,7 +127,9 @@ DYNAMICS_FIELDS = {
     "time_outside_offset_s",
     "offset_limit_m",
 }
-SIGNAL_FIELDS = {"rms", "p95_abs", "error_rms", "error_p95_abs", "desired_rms", "desired_p95_abs"}
+SIGNAL_FIELDS = {
+    "rms", "p95_abs", "error_rms", "error_p95_abs", "desired_rms", "desired_p95_abs", "peak_abs"
+}  # fmt: skip
 
 
 def flat(figures: dict, prefix: str = "") -> dict[str, object]:
