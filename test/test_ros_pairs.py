@@ -60,6 +60,21 @@ def test_ros_backend_with_two_pairs_equals_in_process(sections: list) -> None:
     np.testing.assert_allclose(got, expected, rtol=1e-3)
 
 
+def test_ros_backend_leaves_the_settled_rows_out_of_j_as_in_process(sections: list) -> None:
+    from lat_tuner.backends.ros_pairs import RosBackend
+
+    dcfp = paper_dcfp("E")
+    rows = cfp_rows(np.array([[1.0, 3.0, 4.0, 2.0, 0.9]]))
+    expected = InProcessBackend(sections, dcfp, 1.0).costs(rows)
+    backend = RosBackend(sections, dcfp, workers=1, settle_s=1.0)
+    try:
+        got = backend.costs(rows)
+    finally:
+        backend.close()
+    np.testing.assert_allclose(got, expected, rtol=1e-3)
+    assert np.all(expected < InProcessBackend(sections, dcfp).costs(rows))
+
+
 def test_ctrl_c_stops_a_ros_evaluation_within_two_seconds(sections: list) -> None:
     import os
     import signal

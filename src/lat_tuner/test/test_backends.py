@@ -101,3 +101,39 @@ def test_options_a_backend_would_not_use_are_refused(
 def test_a_backend_needs_sections() -> None:
     with pytest.raises(BackendError, match="at least one training section"):
         make_backend("inprocess", [], paper_dcfp("A"))
+
+
+def test_settle_and_figures_agree_between_in_process_and_reference(small_data: tuple) -> None:
+    """--settle leaves the same rows out of J in both; --limit's figures agree to 1e-6."""
+    train, _ = small_data
+    dcfp = paper_dcfp("B")
+    rows = cfp_rows(np.array([[1.0, 0.5, 2.0, 1.0, 1.0], [-1.0, 3.0, 0.0, 4.0, 0.8]]))
+    fast, fast_figures = InProcessBackend(train[:2], dcfp, 1.5).costs_and_figures(rows)
+    reference = ReferenceBackend(train[:2], dcfp, 1.5)
+    slow, slow_figures = reference.costs_and_figures(rows)
+    np.testing.assert_allclose(fast, slow, rtol=1e-6)
+    np.testing.assert_allclose(fast_figures, slow_figures, rtol=1e-6, atol=1e-12)
+    np.testing.assert_array_equal(reference.costs(rows), slow)
+    assert np.all(fast < InProcessBackend(train[:2], dcfp).costs(rows))  # rows left out
+    np.testing.assert_array_equal(InProcessBackend(train[:2], dcfp, 1.5).costs(rows), fast)
+
+
+def test_settle_reaches_the_dask_and_ros_backends(small_data: tuple, backend_calls: Calls) -> None:
+    make_backend("dask", small_data[0], paper_dcfp("A"), workers=2, settle_s=1.5)
+    make_backend("ros", small_data[0], paper_dcfp("A"), settle_s=0.5)
+    assert backend_calls["dask"][0]["settle_s"] == 1.5
+    assert backend_calls["ros"][0]["settle_s"] == 0.5
+
+
+def test_the_ros_backend_refuses_limits_in_one_line(
+    small_data: tuple, backend_calls: Calls
+) -> None:
+    with pytest.raises(BackendError, match="the ros backend does not give the driving-dynamics"):
+        make_backend("ros", small_data[0], paper_dcfp("A"), figures=True)
+    assert not backend_calls["ros"]
+
+
+def test_a_settle_time_that_leaves_no_row_is_refused(small_data: tuple) -> None:
+    name = small_data[0][0].name
+    with pytest.raises(BackendError, match=f"--settle 60 s leaves no row of section '{name}'"):
+        make_backend("inprocess", small_data[0], paper_dcfp("A"), settle_s=60.0)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 from lat_planner.weights import DesiredCostFunctionParameters
+from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.closed_loop.section import load_sections, save_section
 from lat_tuner.cli import tune as tune_cli
 from lat_tuner.paper_sets import paper_dcfp
@@ -418,6 +419,29 @@ def test_quiet_silences_the_progress_bar(
             "--validate-ros replays the single CFP",
             2,
         ),
+        (
+            {"limit": "jerk=1"},
+            "argument --limit: limit 'jerk=1': unknown figure 'jerk'; valid names: "
+            "lateral_acceleration_rms, lateral_acceleration_peak, lateral_jerk_rms, "
+            "lateral_jerk_peak, offset_peak, time_outside_offset",
+            2,
+        ),
+        ({"limit": "offset_peak"}, "give NAME=VALUE with NAME one of lateral_acc", 2),
+        ({"limit": "offset_peak=-1"}, "the limit must be a finite number > 0 m", 2),
+        ({"limit": "offset_peak=x"}, "'x' is not a number", 2),
+        (
+            {"limit": "offset_peak=1", "backend": "ros"},
+            "--limit needs each candidate's driving-dynamics figures, which the ros backend",
+            2,
+        ),
+        (
+            {"limit": "offset_peak=1", "speed_bands": "40,60"},
+            "--speed-bands tunes the schedule on the paper's J without limits",
+            2,
+        ),
+        ({"settle": "-1"}, "argument --settle: must be a number of seconds >= 0", 2),
+        ({"settle": "nan"}, "argument --settle: must be a number of seconds >= 0", 2),
+        ({"settle": "60"}, "--settle 60 s leaves no row of section", 1),
     ],
 )
 def test_bad_input_is_one_line_on_stderr(
@@ -470,6 +494,91 @@ def test_a_checkpoint_of_other_settings_is_refused(
     assert "is of another tuning (differs in: dcfp, seed, x0)" in err
 
 
+def test_a_figure_limited_twice_is_refused_in_one_line(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    args = [
+        *_args(prepared, tmp_path / "o"),
+        "--limit",
+        "offset_peak=1",
+        "--limit",
+        "offset_peak=2",
+    ]
+    with pytest.raises(SystemExit) as info:
+        tune_cli.main(args)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and err.count("\n") == 1
+    assert "--limit offset_peak is given twice" in err
+
+
+def test_limits_and_settle_reach_tune_and_the_backend(
+    prepared: Path, tmp_path: Path, spies: dict[str, Spy], backend_calls: Calls
+) -> None:
+    args = _args(prepared, tmp_path / "o", settle="0.5", backend="reference", maxiter="1")
+    tune_cli.main([*args, "--limit", "offset_peak=5", "--limit", "lateral_jerk_rms=9"])
+    kwargs = spies["tune"].calls[0][1]
+    assert kwargs["settle_s"] == 0.5
+    assert kwargs["limits"] == (
+        RideLimit("lateral_jerk_rms", 9.0),
+        RideLimit("offset_peak", 5.0),
+    )
+    assert backend_calls["reference"][0]["args"] == (0.5,)
+    assert _report(tmp_path / "o")["settle_s"] == 0.5
+
+
+@pytest.mark.parametrize(
+    ("again", "differs"),
+    [
+        (["--limit", "offset_peak=4"], "limits"),
+        (["--limit", "offset_peak=5", "--limit", "lateral_jerk_rms=1"], "limits"),
+        ([], "limits"),
+        (["--limit", "offset_peak=5", "--settle", "0.5"], "settle_s"),
+    ],
+)
+def test_a_resume_with_other_limits_or_settle_is_refused(
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    quick_outputs: None,
+    again: list[str],
+    differs: str,
+) -> None:
+    out = tmp_path / "o"
+    tune_cli.main([*_args(prepared, out), "--limit", "offset_peak=5"])
+    with pytest.raises(SystemExit) as info:
+        tune_cli.main([*_args(prepared, out), *again, "--resume"])
+    assert info.value.code == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"is of another tuning (differs in: {differs})" in err
+
+
+def test_no_feasible_candidate_exits_3_with_the_outputs_marked(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "o"
+    with pytest.raises(SystemExit) as info:
+        tune_cli.main([*_args(prepared, out), "--limit", "offset_peak=1e-6"])
+    assert info.value.code == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert err.startswith(
+        "lat_tuner tune: error: no candidate meets the limits on the training data; the "
+        "closest (smallest total relative violation) has offset_peak "
+    )
+    assert "> 1e-06 m" in err and err.endswith("(outputs written, marked infeasible)\n")
+    report = _report(out)
+    assert report["limits_held"] is False
+    assert report["limits"][0]["held_train"] is False
+    assert [w["kind"] for w in report["warnings"]] == ["infeasible"]
+    assert (out / "tuned.yaml").is_file() and "## Limits" in (out / "report.md").read_text()
+
+
+# A limit below the unconstrained tuning's figure on small_data (0.132 m/s^3 with
+# --settle 0.5, dcfp B, seed 7): it binds, and DE and CMA-ES both find feasible candidates.
+LIMITED = ["--limit", "lateral_jerk_rms=0.11", "--settle", "0.5"]
+
+
 def _installed_tune() -> Path:
     """Where ``ros2 run lat_tuner tune`` finds the executable."""
     from ament_index_python.packages import get_package_prefix
@@ -487,12 +596,17 @@ def _without_time(report: dict) -> dict:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("optimizer", ["de", "cmaes"])
+@pytest.mark.parametrize(
+    ("optimizer", "constrained"),
+    [("de", []), ("cmaes", []), ("de", LIMITED), ("cmaes", LIMITED)],
+)
 def test_a_sigkilled_tuning_resumes_to_the_uninterrupted_result(
-    prepared: Path, tmp_path: Path, optimizer: str
+    prepared: Path, tmp_path: Path, optimizer: str, constrained: list[str]
 ) -> None:
     """The measured bug (DE): killed once checkpoint.npz held generation 4, the
-    resumed run's train J was 1109.3 against 1210.1 uninterrupted."""
+    resumed run's train J was 1109.3 against 1210.1 uninterrupted. ``constrained``: a
+    tuning with a limit that binds (some candidates of every early generation break it)
+    and a settle time, compared generation by generation as well."""
     executable = _installed_tune()
     maxiter, kill_at = 30, 4
 
@@ -503,6 +617,7 @@ def test_a_sigkilled_tuning_resumes_to_the_uninterrupted_result(
             *_args(prepared, out, optimizer=optimizer, **options),
             "--tol",
             "0",
+            *constrained,
         ]
 
     full = subprocess.run(command(tmp_path / "full"), capture_output=True, text=True)

@@ -46,3 +46,22 @@ def test_unreachable_scheduler_is_a_clear_error(small_data: tuple) -> None:
         DaskBackend(
             small_data[0], paper_dcfp("A"), scheduler="tcp://127.0.0.1:9", connect_timeout_s=2.0
         )
+
+
+@pytest.mark.slow
+def test_dask_gives_the_in_process_figures_and_settled_j(small_data: tuple) -> None:
+    train, test = small_data
+    sections = train + test
+    dcfp = paper_dcfp("F")
+    rng = np.random.default_rng(1)
+    population = np.column_stack([rng.uniform(-3, 6, (5, 4)), rng.uniform(0.5, 1, 5)])
+    expected = InProcessBackend(sections, dcfp, 1.0).costs_and_figures(cfp_rows(population))
+    backend = DaskBackend(sections, dcfp, workers=2, settle_s=1.0)
+    try:
+        got = backend.costs_and_figures(cfp_rows(population))
+        costs = backend.costs(cfp_rows(population))
+    finally:
+        backend.close()
+    np.testing.assert_array_equal(got[0], expected[0])
+    np.testing.assert_array_equal(costs, expected[0])
+    np.testing.assert_allclose(got[1], expected[1], rtol=1e-12)
