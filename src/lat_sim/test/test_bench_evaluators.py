@@ -38,6 +38,9 @@ def test_figures_name_the_metrics_of_the_bench_contract() -> None:
         "fast_evaluator_steps_per_s",
         "fast_evaluator_steps_per_s_1core",
         "fast_evaluator_steps_per_s_bounded",
+        "fast_evaluator_steps_per_s_limits",
+        "fast_evaluator_steps_per_s_1core_limits_bounded",
+        "limits_over_plain_1core",
     ):
         assert values[name] > 0, name
     assert values["fast_constrained_step_fraction"] == 0.0  # no bounds, nothing active

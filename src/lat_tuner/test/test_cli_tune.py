@@ -574,7 +574,7 @@ def test_no_feasible_candidate_exits_3_with_the_outputs_marked(
     assert (out / "tuned.yaml").is_file() and "## Limits" in (out / "report.md").read_text()
 
 
-# A limit below the unconstrained tuning's figure on small_data (0.132 m/s^3 with
+# A limit below the unconstrained tuning's figure on small_data (0.124 m/s^3 with
 # --settle 0.5, dcfp B, seed 7): it binds, and DE and CMA-ES both find feasible candidates.
 LIMITED = ["--limit", "lateral_jerk_rms=0.11", "--settle", "0.5"]
 

@@ -4,7 +4,9 @@
 evaluator's closed-loop steps per second (OSQP at every step), the fast
 evaluator's (the vectorised block kernel) on one core and on all cores, the
 scalar pair kernel's (its reference form, the fast evaluator before issue 12)
-on the same data, and the speed-ups, for input bounds inactive
+on the same data, the block kernel's with the ride sums of ``--limit`` compiled in
+(``fast_evaluator_steps_per_s[_1core]_limits``, measured in the same run, alternating
+with the plain kernel), and the speed-ups, for input bounds inactive
 (``u_bound = inf``) and active (``u_bound = 2e-3``). A closed-loop step is one
 planning step of one candidate (a population of P candidates on sections with
 M rows makes P (M - 1) steps). Fast figures are medians of repeats, the kernels
@@ -30,6 +32,7 @@ from lat_sim.closed_loop.evaluators import evaluate_reference
 from lat_sim.closed_loop.fast_evaluator import FastEvaluator
 
 SET_A = DesiredCostFunctionParameters(14.9, 3.38e4, 1.61e6, 2.34e5, 8.46e3)
+LIMITS = "_limits"  # a kernel run with the ride sums of --limit
 
 
 def cpu_model() -> str:
@@ -57,7 +60,8 @@ def median_rates(
     evaluator: FastEvaluator, cfps: np.ndarray, repeats: int, runs: Sequence[tuple[str, int]]
 ) -> dict[tuple[str, int], float]:
     """Median steps/s of each ``(kernel, threads)`` run, the runs alternating in each
-    repeat so that a change of the machine's load hits them alike."""
+    repeat so that a change of the machine's load hits them alike. A kernel named
+    ``<kernel>_limits`` runs ``evaluate_population_ride`` (the ride sums compiled in)."""
     steps = cfps.shape[0] * evaluator.total_steps
     threads = numba.config.NUMBA_NUM_THREADS
     seconds: dict[tuple[str, int], list[float]] = {run: [] for run in runs}
@@ -66,7 +70,10 @@ def median_rates(
             for kernel, count in runs:
                 numba.set_num_threads(count)
                 start = time.perf_counter()
-                evaluator.evaluate_population(cfps, SET_A, kernel=kernel)
+                if kernel.endswith(LIMITS):
+                    evaluator.evaluate_population_ride(cfps, SET_A, kernel=kernel[: -len(LIMITS)])
+                else:
+                    evaluator.evaluate_population(cfps, SET_A, kernel=kernel)
                 seconds[(kernel, count)].append(time.perf_counter() - start)
     finally:
         numba.set_num_threads(threads)
@@ -104,9 +111,17 @@ def evaluator_figures(
         evaluator = FastEvaluator.from_sections(evaluator_sections(8, count, u_bound=bound))
         for kernel in ("block", "pair"):  # compile (or load the cache)
             evaluator.evaluate_population(cfps[:1], SET_A, kernel=kernel)
+        evaluator.evaluate_population_ride(cfps[:1], SET_A)
         _, constrained, passes = evaluator.evaluate_population(cfps, SET_A, return_counts=True)
         steps = cfps.shape[0] * evaluator.total_steps
-        runs = [("block", 1), ("block", threads), ("pair", 1), ("pair", threads)]
+        runs = [
+            ("block", 1),
+            ("block" + LIMITS, 1),
+            ("block", threads),
+            ("block" + LIMITS, threads),
+            ("pair", 1),
+            ("pair", threads),
+        ]
         rates = median_rates(evaluator, cfps, repeats, runs)
         one_core, all_cores = rates[("block", 1)], rates[("block", threads)]
         rows += [
@@ -118,6 +133,17 @@ def evaluator_figures(
             (f"pair_kernel_steps_per_s_1core{label}", rates[("pair", 1)], "steps/s"),
             (f"pair_kernel_steps_per_s{label}", rates[("pair", threads)], "steps/s"),
             (f"block_over_pair_kernel{label}", all_cores / rates[("pair", threads)], "x"),
+            (
+                f"fast_evaluator_steps_per_s_1core_limits{label}",
+                rates[("block_limits", 1)],
+                "steps/s",
+            ),
+            (
+                f"fast_evaluator_steps_per_s_limits{label}",
+                rates[("block_limits", threads)],
+                "steps/s",
+            ),
+            (f"limits_over_plain_1core{label}", rates[("block_limits", 1)] / one_core, "x"),
             (f"fast_constrained_step_fraction{label}", float(constrained.sum() / steps), ""),
             (f"fast_riccati_passes_per_step{label}", float(passes.sum() / steps), ""),
         ]
