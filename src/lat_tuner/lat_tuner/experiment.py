@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluators import evaluate
+from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.closed_loop.section import PreparedSection
 
 from lat_tuner.backends.base import make_backend
@@ -78,23 +79,36 @@ def run_experiment(
     backend: str = "inprocess",
     scheduler: str | None = None,
     workers: int | None = None,
+    settle_s: float = 0.0,
+    limits: Sequence[RideLimit] = (),
 ) -> list[SetOutcome]:
     """Tune each set on ``data.train`` with ``settings`` (the same seed for every
     set) on the named backend, and judge it on ``data.test`` with the fast
     evaluator. A sequence of settings (one per optimizer) tunes every set with
-    each, in that order: the outcomes are set by set, optimizer by optimizer."""
+    each, in that order: the outcomes are set by set, optimizer by optimizer.
+    ``settle_s`` and ``limits``: as ``tune --settle/--limit`` (the test J leaves the
+    same rows out; each result says whether its tuned CFP holds the limits)."""
     searches = [settings] if isinstance(settings, SearchSettings) else list(settings)
     outcomes = []
     for (name, dcfp), search in ((s, search) for s in sets for search in searches):
         start = time.perf_counter()
-        evaluator = make_backend(backend, data.train, dcfp, scheduler=scheduler, workers=workers)
+        evaluator = make_backend(
+            backend,
+            data.train,
+            dcfp,
+            scheduler=scheduler,
+            workers=workers,
+            settle_s=settle_s,
+            figures=bool(limits),
+        )
         try:
-            result = tune(data.train, dcfp, search, evaluator)
+            result = tune(data.train, dcfp, search, evaluator, settle_s=settle_s, limits=limits)
         finally:
             evaluator.close()
         tuned = scaled_like(result.tuned_cfp, dcfp)
-        before = evaluate(data.test, dcfp.as_planner_parameters(), dcfp, "fast").total_cost
-        after = evaluate(data.test, tuned, dcfp, "fast").total_cost
+        baseline = dcfp.as_planner_parameters()
+        before = evaluate(data.test, baseline, dcfp, "fast", settle_s).total_cost
+        after = evaluate(data.test, tuned, dcfp, "fast", settle_s).total_cost
         wall = time.perf_counter() - start
         outcomes.append(
             SetOutcome(

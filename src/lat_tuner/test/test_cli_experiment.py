@@ -164,6 +164,10 @@ def test_backend_options_reach_the_backend_constructors(
             "meaning for --optimizer cmaes",
         ),
         ({"sigma0": "0.3"}, "--sigma0 is an option of CMA-ES (--optimizer cmaes)"),
+        ({"limit": "jerk=2"}, "unknown figure 'jerk'; valid names: lateral_acceleration_rms"),
+        ({"limit": "offset_peak=1", "backend": "ros"}, "which the ros backend does not give"),
+        ({"settle": "-2"}, "argument --settle: must be a number of seconds >= 0"),
+        ({"limit": "offset_peak=1", "horizons": "20"}, "not the horizon study"),
     ],
 )
 def test_bad_input_is_one_line_on_stderr(
@@ -210,3 +214,20 @@ def test_the_default_optimizer_is_de_alone(
     ((args, _),) = spies["run_experiment"].calls
     assert [type(s) for s in args[2]] == [DESettings]
     assert "evaluations to 0.5 %" not in capsys.readouterr().out
+
+
+def test_limits_and_settle_reach_each_tuning_and_the_record(
+    prepared: Path, tmp_path: Path, spies: dict[str, Spy]
+) -> None:
+    from lat_sim.closed_loop.ride_limits import RideLimit
+
+    out = tmp_path / "o"
+    experiment_cli.main([*_args(prepared, out), "--limit", "offset_peak=5", "--settle", "0.5"])
+    ((_, kwargs),) = spies["run_experiment"].calls
+    assert kwargs["limits"] == (RideLimit("offset_peak", 5.0),)
+    assert kwargs["settle_s"] == 0.5
+    summary = json.loads((out / "experiment.json").read_text())
+    assert summary["limits"] == {"offset_peak": 5.0} and summary["settle_s"] == 0.5
+    (record,) = summary["sets"]
+    assert record["limits_held"] is True
+    assert record["train_figures"]["offset_peak"] <= 5.0

@@ -26,6 +26,17 @@ on this compiler, tests hold 1e-12). Pairs whose active-set method does not
 converge (never seen in tests; it would need a degenerate QP) are recomputed by
 the reference evaluator, so the result stays exact.
 
+``--settle S`` leaves the first rows of every section out of J (``k Ts < S``,
+:func:`lat_sim.closed_loop.cost.settle_rows`; the loop runs them). With ``--limit``
+the tuner calls :meth:`FastEvaluator.evaluate_population_ride`, which runs the same
+kernels with the *ride sums* compiled in: per (candidate, section) the sums of
+squares and the maxima of |a_lat| and |j_lat|, the maximum |d| and the rows outside
+the offset band over the driving-dynamics rows J counts (pooled by
+:func:`lat_sim.closed_loop.ride_limits.figures_from_sums` to the report's figures,
+1e-6). The kernels take the sums array or None; numba prunes the branches on an
+argument that is None at compile time, so the plain evaluation is its own
+specialisation without them (its J bit for bit as before).
+
 Accuracy: the plain (covariance-form) Riccati recursion in float64 agrees with
 the reference's QR-based solution of the condensed QP over the tuner's whole
 space (weights 1e-8..1e8 log-uniform, w_kappa_ddot = 1, beta in [0.5, 1]): the

@@ -27,7 +27,13 @@ from lat_sim.errors import SimError
 
 from lat_tuner import horizon_study
 from lat_tuner.backends.base import check_backend_options
-from lat_tuner.cli.arguments import add_backend_arguments, add_search_arguments, search_settings
+from lat_tuner.cli.arguments import (
+    add_backend_arguments,
+    add_objective_arguments,
+    add_search_arguments,
+    objective_limits,
+    search_settings,
+)
 from lat_tuner.data import load_tuning_data
 from lat_tuner.errors import TunerError
 from lat_tuner.experiment import (
@@ -188,13 +194,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="sample times Ts, s, each dividing the largest (default 0.1)",
     )
     add_search_arguments(parser, several=True)
+    add_objective_arguments(parser)
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
     if args.horizons is not None or args.sample_times is not None:
+        if args.limit or args.settle:
+            parser.error("--limit and --settle are for the DCFP sets, not the horizon study")
         return _study(parser, args)
     try:
         searches = [search_settings(args, name) for name in args.optimizer]
         check_backend_options(args.backend, args.scheduler, args.workers)
+        limits = objective_limits(args)
+        if limits and args.backend == "ros":
+            raise ValueError(
+                "--limit needs each candidate's driving-dynamics figures, which the ros "
+                "backend does not give: use --backend inprocess, reference or dask"
+            )
         if args.generate is not None and args.generate < 1:
             raise ValueError(f"--generate must be >= 1, got {args.generate}")
         if args.generate is not None and args.sets is not None:
@@ -215,6 +230,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             backend=args.backend,
             scheduler=args.scheduler,
             workers=args.workers,
+            settle_s=args.settle,
+            limits=limits,
         )
     except (TunerError, SimError) as err:
         fail(PROG, str(err))
@@ -247,6 +264,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 for kind in ("mean", "max")
             },
             "wall_time_s": o.wall_time_s,
+            **(
+                {"train_figures": o.result.train_figures, "limits_held": o.result.feasible}
+                if o.result.limits
+                else {}
+            ),
         }
         for o in outcomes
     ]
@@ -256,6 +278,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "optimizers": list(args.optimizer),
         "settings": {s.optimizer: asdict(s) for s in searches},
         "backend": args.backend,
+        "settle_s": args.settle,
+        "limits": {limit.name: limit.value for limit in limits},
         "train_sections": len(data.train),
         "test_sections": len(data.test),
         "sets": records,
