@@ -13,7 +13,8 @@ it a LocalCluster with one single-threaded worker per core is started.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from lat_planner.weights import DesiredCostFunctionParameters
@@ -104,10 +105,10 @@ class DaskBackend:
         self.addresses = addresses[: len(self.shards)]
         self.client.gather(self.shards)  # fail here, not in the first generation
 
-    def _gather(self, task: object, cfp_rows: NDArray[np.float64]) -> list[object]:
+    def _gather(self, task: Callable[..., Any], cfp_rows: NDArray[np.float64]) -> list[Any]:
         """``task(shard, rows, dcfp, settle_s)`` on every shard's worker, results in order."""
         rows = np.ascontiguousarray(cfp_rows, dtype=np.float64)
-        futures = [
+        futures: list[Any] = [
             self.client.submit(
                 task,
                 shard,
@@ -132,9 +133,8 @@ class DaskBackend:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         from lat_sim.closed_loop.ride_limits import figures_from_sums
 
-        parts: list[tuple[NDArray, NDArray, NDArray, NDArray]] = self._gather(  # type: ignore[assignment]
-            _shard_ride, cfp_rows
-        )  # sections along axis 1 of J and the sums, axis 0 of the rows and times
+        # Sections along axis 1 of J and the sums, axis 0 of the rows and times.
+        parts: list[tuple[NDArray, NDArray, NDArray, NDArray]] = self._gather(_shard_ride, cfp_rows)
         costs = np.concatenate([part[0] for part in parts], axis=1)
         ride = np.concatenate([part[1] for part in parts], axis=1)
         rows = np.concatenate([part[2] for part in parts])
