@@ -231,3 +231,49 @@ def test_limits_and_settle_reach_each_tuning_and_the_record(
     (record,) = summary["sets"]
     assert record["limits_held"] is True
     assert record["train_figures"]["offset_peak"] <= 5.0
+
+
+def test_limit_sweep_tunes_the_set_under_each_value_and_writes_the_curve(
+    prepared: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "sweep"
+    code = experiment_cli.main(
+        [*_args(prepared, out, maxiter="4"), "--limit-sweep", "lateral_jerk_rms=0.3,0.1"]
+    )
+    assert code == 0
+    record = json.loads((out / "limit_sweep.json").read_text())
+    assert record["set"] == "A" and record["limit"] == "lateral_jerk_rms"
+    points = record["points"]
+    assert [p["value"] for p in points] == [None, 0.1, 0.3]  # without the limit, then sorted
+    assert points[0]["held"] is None
+    for point in points[1:]:
+        assert point["held"] == (point["train_figure"] <= point["value"])
+        assert point["train_cost"] > 0 and point["test_cost"] > 0
+    assert (out / "limit_sweep.png").stat().st_size > 0
+    assert "| limit lateral_jerk_rms (m/s^3) |" in (out / "limit_sweep.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("sweep", "extra", "message"),
+    [
+        ("jerk=1,2", [], "unknown figure 'jerk'; valid names: lateral_acceleration_rms"),
+        ("offset_peak=1,x", [], "'x' is not a number"),
+        ("offset_peak=1,1", [], "a value is given twice"),
+        ("offset_peak", [], "give NAME=VALUE"),
+        ("offset_peak=1", ["--sets", "A,B"], "takes one set in --sets"),
+        ("offset_peak=1", ["--limit", "offset_peak=2"], "--limit-sweep tunes one paper set"),
+    ],
+)
+def test_a_bad_limit_sweep_is_one_line(
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    sweep: str,
+    extra: list[str],
+    message: str,
+) -> None:
+    with pytest.raises(SystemExit) as info:
+        experiment_cli.main([*_args(prepared, tmp_path / "o"), "--limit-sweep", sweep, *extra])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err

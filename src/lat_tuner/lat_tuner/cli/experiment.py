@@ -8,6 +8,7 @@ Example::
     experiment --data .cache/dataset/prepared --sets A-J --seed 1 --out out/experiment
     experiment --data bags --generate 5 --seed 1 --out out/generated
     experiment --data .cache/dataset/prepared --sets A-J --optimizer de,cmaes --out out/both
+    experiment --data bags --sets A --limit-sweep lateral_jerk_rms=0.15,0.2,0.25 --out out/sweep
 """
 
 from __future__ import annotations
@@ -170,6 +171,51 @@ def _study(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(text: str) -> tuple[str, tuple[float, ...]]:
+    from lat_tuner.limit_sweep import parse_sweep
+
+    try:
+        return parse_sweep(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _limit_sweep(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
+    """``--limit-sweep``: one set, tuned without the limit and under each value."""
+    from lat_tuner.limit_sweep import sweep_limit, write_sweep
+
+    try:
+        if args.limit or args.generate is not None or args.horizons or args.sample_times:
+            raise ValueError(
+                "--limit-sweep tunes one paper set under one limit: without --limit, "
+                "--generate, --horizons and --sample-times"
+            )
+        names = parse_sets(args.sets or "A")
+        if len(names) != 1 or len(args.optimizer) != 1:
+            raise ValueError("--limit-sweep takes one set in --sets and one --optimizer")
+        settings = search_settings(args)
+        check_backend_options(args.backend, args.scheduler, args.workers)
+        if args.backend == "ros":
+            raise ValueError("--limit-sweep needs the figures the ros backend does not give")
+    except (ValueError, TunerError) as err:
+        parser.error(str(err))
+    name, values = args.limit_sweep
+    try:
+        data = load_tuning_data(args.data, seed=args.seed)
+        points = sweep_limit(
+            data, names[0], paper_dcfp(names[0]), name, values, settings,
+            backend=args.backend, scheduler=args.scheduler, workers=args.workers,
+            settle_s=args.settle,
+        )  # fmt: skip
+        table = write_sweep(args.out, names[0], name, points)
+    except (TunerError, SimError, OSError) as err:
+        fail(PROG, str(err))
+    except KeyboardInterrupt:
+        fail(PROG, "interrupted", 130)
+    print(table)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", required=True, nargs="+", type=Path, metavar="DIR_OR_BAG")
@@ -193,10 +239,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="TS,TS,...",
         help="sample times Ts, s, each dividing the largest (default 0.1)",
     )
+    parser.add_argument(
+        "--limit-sweep",
+        type=_sweep,
+        metavar="NAME=V1,V2,...",
+        help="instead: tune the one set of --sets (default A) without a limit and under "
+        "NAME <= each value; writes limit_sweep.md/.json/.png (J against the limit)",
+    )
     add_search_arguments(parser, several=True)
     add_objective_arguments(parser)
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
+    if args.limit_sweep is not None:
+        return _limit_sweep(parser, args)
     if args.horizons is not None or args.sample_times is not None:
         if args.limit or args.settle:
             parser.error("--limit and --settle are for the DCFP sets, not the horizon study")
