@@ -71,3 +71,22 @@ def test_the_infeasible_message_names_each_figure_against_its_limit() -> None:
     message = infeasible_message(limits, {"lateral_jerk_rms": 0.25, "offset_peak": 0.5})
     assert message.endswith("has lateral_jerk_rms 0.25 > 0.2 m/s^3, offset_peak 0.5 <= 1")
     assert "\n" not in message
+
+
+def test_the_dynamics_plot_draws_each_acceleration_and_jerk_limit_at_plus_minus() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from lat_tuner.limits_report import draw_limit_lines
+
+    fig, axes = plt.subplots(2, 1)
+    limits = (
+        RideLimit("lateral_acceleration_peak", 2.0),
+        RideLimit("lateral_jerk_rms", 0.5),
+        RideLimit("offset_peak", 1.0),  # not on these axes
+    )
+    draw_limit_lines(axes, limits)
+    levels = [sorted(line.get_ydata()[0] for line in axis.get_lines()) for axis in axes]
+    plt.close(fig)
+    assert levels == [[-2.0, 2.0], [-0.5, 0.5]]

@@ -181,3 +181,75 @@ def test_a_stopped_cmaes_tuning_resumes_and_a_de_checkpoint_is_refused(
     tune(train, dcfp, SETTINGS, backend, checkpoint=de_path)
     with pytest.raises(CheckpointError, match=r"differential evolution search \(--optimizer de\)"):
         tune(train, dcfp, settings, backend, checkpoint=de_path, resume=True)
+
+
+@pytest.mark.parametrize(
+    "settings", [SETTINGS, CMAESSettings(seed=3, popsize=2, maxiter=4, tol=0.0)]
+)
+def test_a_limit_every_candidate_holds_leaves_the_search_as_it_was(
+    small_data: tuple, settings: object
+) -> None:
+    """Deb's rule 2: among feasible candidates the lower J wins, so the ranking values are
+    J and the search is the unconstrained one, bit for bit."""
+    from lat_sim.closed_loop.ride_limits import RideLimit
+
+    train, _ = small_data
+    dcfp = paper_dcfp("A")
+    free = tune(train, dcfp, settings, InProcessBackend(train, dcfp))  # type: ignore[arg-type]
+    loose = (RideLimit("offset_peak", 1e6),)
+    held = tune(train, dcfp, settings, InProcessBackend(train, dcfp), limits=loose)  # type: ignore[arg-type]
+    assert [(g.best_cost, g.mean_cost, g.evaluations) for g in held.outcome.history] == [
+        (g.best_cost, g.mean_cost, g.evaluations) for g in free.outcome.history
+    ]
+    np.testing.assert_array_equal(held.outcome.variables, free.outcome.variables)
+    assert held.feasible is True and held.train_figures is not None
+    assert free.feasible is None and free.train_figures is None
+
+
+def test_a_binding_limit_is_held_by_the_result_and_its_figures_are_the_kernels(
+    small_data: tuple,
+) -> None:
+    from lat_sim.closed_loop.ride_limits import LIMIT_NAMES, RideLimit
+
+    train, _ = small_data
+    dcfp = paper_dcfp("B")
+    settings = DESettings(seed=7, popsize=4, maxiter=12, tol=0.0)
+    backend = InProcessBackend(train, dcfp, 0.5)
+    free = tune(train, dcfp, settings, backend, settle_s=0.5)
+    _, figures = backend.costs_and_figures(np.array([free.tuned_cfp.as_tuple()]))
+    jerk = float(figures[0, LIMIT_NAMES.index("lateral_jerk_rms")])
+    limit = (RideLimit("lateral_jerk_rms", 0.9 * jerk),)
+    held = tune(train, dcfp, settings, backend, settle_s=0.5, limits=limit)
+    assert held.feasible is True and held.settle_s == 0.5 and held.limits == limit
+    assert held.train_figures is not None
+    assert held.train_figures["lateral_jerk_rms"] <= 0.9 * jerk
+    assert held.outcome.cost == backend.costs(np.array([held.tuned_cfp.as_tuple()]))[0]
+    assert held.outcome.cost >= free.outcome.cost  # comfort costs tracking
+
+
+def test_no_feasible_candidate_gives_an_infeasible_result(small_data: tuple) -> None:
+    from lat_sim.closed_loop.ride_limits import RideLimit
+
+    train, _ = small_data
+    dcfp = paper_dcfp("A")
+    limit = (RideLimit("offset_peak", 1e-9),)
+    result = tune(train, dcfp, SETTINGS, InProcessBackend(train, dcfp), limits=limit)
+    assert result.feasible is False
+    assert result.outcome.cost >= 1e150  # the ranking value of an infeasible candidate
+
+
+def test_limits_need_a_backend_with_figures(small_data: tuple) -> None:
+    from lat_sim.closed_loop.ride_limits import RideLimit
+
+    class CostsOnly:
+        steps_per_candidate = 1
+
+        def costs(self, rows: np.ndarray) -> np.ndarray:
+            return np.ones(len(rows))
+
+        def close(self) -> None:
+            pass
+
+    train, _ = small_data
+    with pytest.raises(TunerError, match="gives no driving-dynamics figures for --limit"):
+        tune(train, paper_dcfp("A"), SETTINGS, CostsOnly(), limits=(RideLimit("offset_peak", 1),))
