@@ -112,7 +112,8 @@ def sweep_markdown(name: str, points: Sequence[SweepPoint]) -> str:
 
 
 def plot_sweep(path: Path, name: str, points: Sequence[SweepPoint]) -> None:
-    """J (train and test) against the limit; the tuning without it as dashed lines."""
+    """J (train and test, log scale) against the limit; the tuning without it as dashed
+    lines; a limit the tuned planner does not hold on train marked x."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -132,6 +133,7 @@ def plot_sweep(path: Path, name: str, points: Sequence[SweepPoint]) -> None:
             axis.plot(point.value, point.train_cost, "x", color="#e31a1c", markersize=10)
     axis.set_xlabel(f"limit {name} / ({LIMIT_UNITS[name]})  (x: not held on train)")
     axis.set_ylabel("J of the tuned planner")
+    axis.set_yscale("log")  # a limit no candidate holds can cost orders of magnitude
     axis.grid(True, alpha=0.3)
     axis.legend(fontsize="small")
     fig.tight_layout()
