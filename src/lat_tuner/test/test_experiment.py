@@ -60,9 +60,10 @@ def test_the_experiment_builds_the_named_backend_per_set(
     data = TuningData(train, test, "memory", "given")
     sets = [("A", paper_dcfp("A")), ("B", paper_dcfp("B"))]
     outcomes = run_experiment(data, sets, SETTINGS, backend="dask", scheduler="tcp://h:8786")
-    assert backend_calls["dask"] == [
-        {"args": (), "scheduler": "tcp://h:8786", "workers": None, "settle_s": 0.0}
-    ] * 2
+    assert (
+        backend_calls["dask"]
+        == [{"args": (), "scheduler": "tcp://h:8786", "workers": None, "settle_s": 0.0}] * 2
+    )
     assert {o.result.backend for o in outcomes} == {"dask"}
 
 
