@@ -31,22 +31,25 @@ from lat_planner.weights import (
     DesiredCostFunctionParameters,
     SpeedScheduledCFP,
 )
-from lat_sim.closed_loop.cost import stage_costs
+from lat_sim.closed_loop.cost import settle_rows, stage_costs
 from lat_sim.closed_loop.driving_dynamics import (
     OFFSET_LIMIT_M,
     PERCENTILE,
     SectionDynamics,
     driving_dynamics,
     section_dynamics,
+    settled,
 )
 from lat_sim.closed_loop.evaluation import Evaluation
 from lat_sim.closed_loop.evaluators import evaluate
+from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
 from lat_sim.data.split import duration_s
 
 from lat_tuner.change_interval import paired_change_interval, relative_change
 from lat_tuner.data import TuningData, fingerprint
+from lat_tuner.limits_report import add_limits, draw_limit_lines, limits_markdown
 from lat_tuner.report_warnings import (
     SectionExtrapolation,
     SectionStageCosts,
@@ -63,7 +66,8 @@ PLANNERS = ("dcfp_planner", "tuned_planner")
 DYNAMICS_PLOT = "driving_dynamics.png"
 # report.json's own statement of the definitions (README, "Driving dynamics").
 DYNAMICS_DEFINITIONS = {
-    "rows": "k = 0..M-2 of every section (the M-1 closed-loop steps, Ts each), pooled",
+    "rows": "k = 0..M-2 of every section (the M-1 closed-loop steps, Ts each), pooled; "
+    "with --settle S from k = ceil(S / Ts) on (the rows J counts)",
     "speed_mps": "v_k = v_sim[k]",
     "longitudinal_acceleration_mps2": "a_k = (v_sim[k+1] - v_sim[k]) / Ts",
     "lateral_acceleration_mps2": "v_k^2 kappa_k; desired: v_k^2 ref_true[k, 1]",
@@ -74,6 +78,7 @@ DYNAMICS_DEFINITIONS = {
     "error": "simulated minus desired",
     "rms": "sqrt(mean(x^2))",
     "p95_abs": f"numpy percentile(|x|, {PERCENTILE:g}), linear interpolation",
+    "peak_abs": "max |x| of the simulated signal",
     "peak_abs_lateral_offset_m": "max |d_k|",
     "time_outside_offset_s": "Ts * #{k : |d_k| > offset_limit_m}",
     "offset_limit_m": OFFSET_LIMIT_M,
@@ -178,8 +183,8 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
         if not sections:
             continue
         evaluations[label] = (
-            evaluate(sections, baseline, dcfp, evaluator),
-            evaluate(sections, tuned, dcfp, evaluator),
+            evaluate(sections, baseline, dcfp, evaluator, result.settle_s),
+            evaluate(sections, tuned, dcfp, evaluator, result.settle_s),
         )
         before, after = (e.total_cost for e in evaluations[label])
         costs[label] = {
@@ -209,6 +214,7 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
         },
         "history": [g._asdict() for g in outcome.history],
         "runtime_s": result.wall_time_s,
+        "settle_s": result.settle_s,
         "seed": result.settings.seed,
         "backend": result.backend,
         "cost_evaluator": evaluator,
@@ -238,12 +244,17 @@ def closed_loops(
 
 
 def section_drives(
-    sections: Sequence[PreparedSection], runs: dict[str, list[ClosedLoopResult]]
+    sections: Sequence[PreparedSection],
+    runs: dict[str, list[ClosedLoopResult]],
+    settle_s: float = 0.0,
 ) -> dict[str, list[SectionDynamics]]:
     """Each planner's per-row driving dynamics, one per section (``runs``: planner ->
-    its closed loops of ``sections``, in order)."""
+    its closed loops of ``sections``, in order), from the rows J counts (``--settle``)."""
     return {
-        planner: [section_dynamics(s, r) for s, r in zip(sections, results, strict=True)]
+        planner: [
+            settled(section_dynamics(s, r), settle_rows(settle_s, s.ts))
+            for s, r in zip(sections, results, strict=True)
+        ]
         for planner, results in runs.items()
     }
 
@@ -466,6 +477,8 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
     dynamics = report.get("driving_dynamics")
     if dynamics:
         text += dynamics_markdown(dynamics)
+    if report.get("limits"):
+        text += limits_markdown(report, _table)
     schedule = report.get("speed_schedule")
     if schedule:
         text += schedule_markdown(schedule)
@@ -544,8 +557,10 @@ def plot_driving_dynamics(
     dcfp_drive: SectionDynamics,
     tuned_drive: SectionDynamics,
     split: str,
+    limits: Sequence[RideLimit] = (),
 ) -> None:
-    """Lateral acceleration and jerk over time of one section: desired, DCFP planner, tuned."""
+    """Lateral acceleration and jerk over time of one section: desired, DCFP planner, tuned;
+    with ``limits`` (``--limit``) their lines on the a_lat and j_lat axes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -570,6 +585,7 @@ def plot_driving_dynamics(
         axis.plot(t, getattr(tuned_drive, simulated), color="#33a02c", label="tuned planner")
         axis.set_ylabel(label)
         axis.grid(True, alpha=0.3)
+    draw_limit_lines(axes, limits)
     note = "" if split == "test" else ", no test set"
     axes[0].set_title(f"Driving dynamics, longest {split} section {section.name}{note}")
     axes[0].legend(loc="upper right", fontsize="small")
@@ -689,7 +705,8 @@ def write_outputs(
         if sections
     }
     drives = {
-        split: section_drives(splits[split], by_planner) for split, by_planner in runs.items()
+        split: section_drives(splits[split], by_planner, result.settle_s)
+        for split, by_planner in runs.items()
     }
     dynamics: dict[str, Any] = {"definitions": DYNAMICS_DEFINITIONS}
     dynamics.update(
@@ -697,6 +714,8 @@ def write_outputs(
     )
     report["driving_dynamics"] = dynamics
     report["warnings"] = closed_loop_warnings(data, splits, runs, result.dcfp)
+    if result.limits:
+        add_limits(report, result, drives)
     if data.test:
         report["deviations"] = {
             planner: state_deviations(runs["test"][planner]) for planner in PLANNERS
@@ -722,6 +741,7 @@ def write_outputs(
             drives[split]["dcfp_planner"][longest],
             drives[split]["tuned_planner"][longest],
             split,
+            result.limits,
         )
         report["plots"].append(DYNAMICS_PLOT)
         dynamics["plot"] = {
