@@ -16,7 +16,7 @@ from lat_sim.closed_loop.section import load_sections, save_section
 from lat_sim.data.bag_types import BagTopics, LaneModel, OdometryTrack, RawDrive
 from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
-from lat_sim.data.output_folder import folder_lock
+from lat_sim.output_files import folder_lock
 
 
 @pytest.fixture(scope="module")

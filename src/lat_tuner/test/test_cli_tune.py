@@ -600,7 +600,7 @@ def _one_line_exit(capsys: pytest.CaptureFixture, call: object) -> tuple[int, st
 def test_a_second_tuning_into_the_same_out_is_refused_naming_the_first(
     prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    from lat_sim.data.output_folder import folder_lock
+    from lat_sim.output_files import folder_lock
 
     out = tmp_path / "o"
     with folder_lock(out, "lat_tuner tune"):  # the first run, still tuning

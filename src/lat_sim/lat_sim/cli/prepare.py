@@ -6,7 +6,7 @@ Example::
 
 The output folder is written whole or not at all: sections and ``prepare.json`` go
 into a staging folder beside it, which takes its place once everything is written
-(:mod:`lat_sim.data.output_folder`); a failure, Ctrl-C (one line ``interrupted``, exit
+(:mod:`lat_sim.output_files`); a failure, Ctrl-C (one line ``interrupted``, exit
 130) or a kill leaves the old output as it was. One prepare at a time writes a folder
 (a lock beside it; a second is refused naming the first). The folder must be new, empty
 or a prepare output (replaced only with ``--overwrite``); prepare writes nothing through
@@ -34,7 +34,7 @@ from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, see
 from lat_sim.closed_loop.section import PreparedSection, save_section
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import BagTopics
-from lat_sim.data.output_folder import (
+from lat_sim.output_files import (
     OutputFolderError,
     atomic_write_text,
     folder_lock,

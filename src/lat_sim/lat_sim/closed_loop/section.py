@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from lat_sim.data.output_folder import atomic_write
+from lat_sim.output_files import atomic_write
 from lat_sim.errors import SectionFormatError
 
 ARRAY_NAMES = (

@@ -18,7 +18,7 @@ import numpy as np
 from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
-from lat_sim.data.output_folder import folder_lock
+from lat_sim.output_files import folder_lock
 from lat_sim.errors import SimError
 
 from lat_tuner.backends.base import check_backend_options, make_backend

@@ -1,8 +1,17 @@
 """Writing outputs so that a failure, an interrupt or a second writer loses nothing.
 
+The one helper for every output of the workspace (prepare, synthesize, make_bag,
+make_dataset, tune, experiment, the checkpoints, play/replay ``--record``). It lives at
+the package root so that ``lat_sim.data`` and ``lat_sim.closed_loop`` both import it
+without one importing the other.
+
 - :func:`atomic_write`: a file is written whole or not at all (a temporary file in the
   same folder, flushed to disk, renamed over the target). A link at the target is
-  replaced, never written through.
+  replaced, never written through. The temporary file names its writer's process id:
+  one left by a killed writer (its process gone) is removed by the next write.
+- :func:`probe_output`: before long work, a small file written, synced and removed
+  where an output will go: a full disk, a folder that cannot be written, a path under
+  ``/proc`` or a file where a folder is wanted is one line then, not after the work.
 - :func:`folder_lock`: one writer per output folder. The lock is ``flock`` on a file
   *beside* the folder (``.NAME.lock``), so it survives the folder being swapped; a
   second writer is refused with who holds it. The file goes when the lock does (a
@@ -11,7 +20,9 @@
   staging folder beside the target (same file system), which replaces the target in one
   ``rename`` (``renameat2(RENAME_EXCHANGE)`` where the old one is kept until then) once
   all is written. Staging left by a killed writer is removed by the next one, under
-  the lock.
+  the lock; it is hidden (``.NAME.staging-...``) and never taken for output.
+  ``make=False`` leaves the folder to be made by the writer (a rosbag2 writer makes its
+  own bag folder).
 
 Only :class:`OutputFolderError` (a :class:`~lat_sim.errors.SimError`) leaves this module;
 messages name the path.
@@ -41,8 +52,10 @@ __all__ = [
     "OutputFolderError",
     "atomic_write",
     "atomic_write_text",
+    "cause",
     "folder_lock",
     "lock_path",
+    "probe_output",
     "staged_folder",
 ]
 
@@ -63,6 +76,49 @@ def _mode(default: int) -> int:
     return default & ~mask
 
 
+def cause(err: OSError) -> str:
+    """The cause of a failed system call in words (``No space left on device``), without
+    the errno number and the path that ``str(err)`` repeats."""
+    return err.strerror or str(err)
+
+
+def _temporary_prefix(path: Path) -> str:
+    return f".{path.name}.tmp-"
+
+
+def _writer_gone(name: str, prefix: str) -> bool:
+    """Whether the temporary ``name`` (``PREFIX<pid>-...``) was left by a process that
+    no longer runs (on this host: outputs are written from one)."""
+    pid_text = name[len(prefix) :].split("-", 1)[0]
+    if not pid_text.isdigit():
+        return False
+    pid = int(pid_text)
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # another user's live process
+        return False
+    return False
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Remove what killed writers of ``path`` left beside it (their process is gone)."""
+    prefix = _temporary_prefix(path)
+    with contextlib.suppress(OSError):
+        for stale in path.parent.glob(f"{glob_escape(prefix)}*.tmp"):
+            if _writer_gone(stale.name, prefix) and not stale.is_dir():
+                with contextlib.suppress(OSError):
+                    stale.unlink()
+
+
+def glob_escape(text: str) -> str:
+    """``text`` with glob's special characters taken literally."""
+    return "".join(f"[{c}]" if c in "*?[" else c for c in text)
+
+
 def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
     """Write a file whole or not at all: ``write(stream)`` fills a temporary file beside
     ``path``, which is synced and renamed over ``path``. A link at ``path`` is replaced
@@ -77,9 +133,14 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.is_dir() and not path.is_symlink():
             raise OutputFolderError(f"cannot write {path}: it is a folder")
-        fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        _remove_stale_temporaries(path)
+        fd, temporary = tempfile.mkstemp(
+            prefix=f"{_temporary_prefix(path)}{os.getpid()}-", suffix=".tmp", dir=path.parent
+        )
+    except OutputFolderError:
+        raise
     except OSError as err:
-        raise OutputFolderError(f"cannot write {path}: {err}") from err
+        raise OutputFolderError(f"cannot write {path}: {_where(err, path)}") from err
     try:
         with os.fdopen(fd, "wb") as stream:
             write(stream)
@@ -90,10 +151,60 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
     except BaseException as err:
         with contextlib.suppress(OSError):
             os.unlink(temporary)
+        if isinstance(err, OutputFolderError):
+            raise
         if isinstance(err, OSError):
-            raise OutputFolderError(f"cannot write {path}: {err}") from err
+            raise OutputFolderError(f"cannot write {path}: {cause(err)}") from err
         raise
     return path
+
+
+def _where(err: OSError, path: Path) -> str:
+    """The cause, and the path it concerns where that is not ``path`` itself."""
+    concerned = err.filename
+    if concerned is not None and Path(os.fsdecode(concerned)) != path:
+        return f"{cause(err)} ({os.fsdecode(concerned)})"
+    return cause(err)
+
+
+def probe_output(path: str | Path, folder: bool = True) -> None:
+    """Check before long work that an output can be written at ``path``: a folder
+    (``folder=True``) to make or fill, or a file. The nearest existing folder at or
+    above where the output goes gets a small file, synced and removed. Nothing is left
+    (folders are not made).
+
+    Raises:
+        OutputFolderError: one line naming ``path`` and the cause (a file where a folder
+            is wanted, a folder where a file is, not writable, no space, a path the
+            system does not let one write, such as one under ``/proc``).
+    """
+    path = Path(path)
+    try:
+        if folder and path.exists() and not path.is_dir():
+            raise OutputFolderError(f"cannot write to {path}: it exists and is not a folder")
+        if not folder and path.is_dir():
+            raise OutputFolderError(f"cannot write {path}: it is a folder")
+        above = path if folder else path.parent
+        while not above.exists() and not above.is_symlink():
+            above = above.parent
+        if not above.is_dir():
+            raise OutputFolderError(f"cannot write to {path}: {above} is not a folder")
+        fd, probe = tempfile.mkstemp(prefix=f".probe-{os.getpid()}-", suffix=".tmp", dir=above)
+    except OutputFolderError:
+        raise
+    except OSError as err:
+        raise OutputFolderError(f"cannot write to {path}: {_where(err, path)}") from err
+    try:
+        try:
+            os.write(fd, b"lat-tuning: can this folder be written?\n")
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError as err:
+        raise OutputFolderError(f"cannot write to {path}: {cause(err)}") from err
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(probe)
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
@@ -169,7 +280,7 @@ def folder_lock(folder: str | Path, holder: str) -> Iterator[Path]:
         _remove_empty(made)
         if isinstance(err, OutputFolderError):
             raise
-        raise OutputFolderError(f"cannot write to {shown}: {err}") from err
+        raise OutputFolderError(f"cannot write to {shown}: {_where(err, shown)}") from err
     try:
         since = time.strftime("%Y-%m-%d %H:%M:%S")
         text = f"{holder} (pid {os.getpid()} on {socket.gethostname()}, since {since})\n"
@@ -189,17 +300,6 @@ def _remove_empty(folders: list[Path]) -> None:
     for made in folders:
         with contextlib.suppress(OSError):
             made.rmdir()
-
-
-def _staging_prefix(target: Path) -> str:
-    return f".{target.name}.staging-"
-
-
-def _remove_stale_staging(target: Path) -> None:
-    """Remove what a killed writer of ``target`` left beside it (call under the lock)."""
-    for stale in target.parent.glob(f"{_staging_prefix(target)}*"):
-        if stale.is_dir() and not stale.is_symlink():
-            shutil.rmtree(stale, ignore_errors=True)
 
 
 _RENAME_EXCHANGE = 2
@@ -245,23 +345,24 @@ def _interrupts_held() -> Iterator[None]:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
-def _commit(staging: Path, target: Path) -> None:
-    """Put ``staging`` in the place of ``target`` (absent, or a folder): one rename."""
-    _fsync_folder(staging)
+def _commit(staged: Path, target: Path) -> None:
+    """Put ``staged`` (inside its staging folder) in the place of ``target`` (absent, or
+    a folder): one rename. An old target ends up beside ``staged``, in the staging
+    folder, which the caller removes."""
+    _fsync_folder(staged)
     with _interrupts_held():
-        if not target.exists():
-            os.rename(staging, target)
-        elif _exchange(staging, target):
-            pass  # staging now holds the old folder; the caller's cleanup removes it
+        if not target.exists() and not target.is_symlink():
+            os.rename(staged, target)
+        elif _exchange(staged, target):
+            pass  # staged now holds the old folder; the caller's cleanup removes it
         else:
-            old = staging.with_name(staging.name + "-old")
+            old = staged.with_name(staged.name + "-old")
             os.rename(target, old)
             try:
-                os.rename(staging, target)
+                os.rename(staged, target)
             except BaseException:
                 os.rename(old, target)
                 raise
-            os.rename(old, staging)  # the caller's cleanup removes it
     _fsync_folder(target.parent)
 
 
@@ -275,33 +376,60 @@ class StagedFolder:
 
     def commit(self) -> None:
         """Replace the target by what was written (raises OutputFolderError on failure)."""
+        if not self.path.is_dir():
+            raise OutputFolderError(f"cannot write {self.target}: nothing was written")
         try:
             _commit(self.path, self.target)
         except OSError as err:
-            raise OutputFolderError(f"cannot write {self.target}: {err}") from err
+            raise OutputFolderError(f"cannot write {self.target}: {cause(err)}") from err
         self.committed = True
 
 
+def _staging_prefix(target: Path) -> str:
+    return f".{target.name}.staging-"
+
+
+def _remove_stale_staging(target: Path) -> None:
+    """Remove what a killed writer of ``target`` left beside it (call under the lock:
+    no writer of ``target`` runs but this one)."""
+    for stale in target.parent.glob(f"{glob_escape(_staging_prefix(target))}*"):
+        if stale.is_dir() and not stale.is_symlink():
+            shutil.rmtree(stale, ignore_errors=True)
+
+
 @contextlib.contextmanager
-def staged_folder(target: str | Path) -> Iterator[StagedFolder]:
-    """A staging folder beside ``target`` that replaces it on ``commit()``; without a
-    commit (an error, an interrupt) it is removed and ``target`` is as it was. Call it
-    under :func:`folder_lock` of the same target; the caller decides what may be replaced.
-    The new folder gets the old one's permissions (or the umask's).
+def staged_folder(target: str | Path, make: bool = True) -> Iterator[StagedFolder]:
+    """A folder ``path`` to write, in a staging folder beside ``target`` (same file
+    system), that replaces ``target`` on ``commit()``; without a commit (an error, an
+    interrupt) it is removed and ``target`` is as it was. ``make=False``: ``path`` does
+    not exist yet, the writer makes it (a rosbag2 writer wants a new folder). Call it
+    under :func:`folder_lock` of the same target; the caller decides what may be
+    replaced. The new folder gets the old one's permissions (or the umask's).
 
     Raises:
         OutputFolderError: the staging folder cannot be made.
     """
     target = Path(target)
-    _remove_stale_staging(target)
     try:
-        path = Path(tempfile.mkdtemp(prefix=_staging_prefix(target), dir=target.parent))
-        mode = target.stat().st_mode & 0o7777 if target.is_dir() else _mode(0o777)
-        os.chmod(path, mode)  # mkdtemp makes it 0700
+        _remove_stale_staging(target)
+        staging = Path(
+            tempfile.mkdtemp(
+                prefix=f"{_staging_prefix(target)}{os.getpid()}-", dir=target.parent
+            )
+        )
     except OSError as err:
-        raise OutputFolderError(f"cannot write to {target}: {err}") from err
+        raise OutputFolderError(f"cannot write to {target}: {_where(err, target)}") from err
+    try:
+        path = staging / target.name
+        if make:
+            mode = target.stat().st_mode & 0o7777 if target.is_dir() else _mode(0o777)
+            path.mkdir()
+            os.chmod(path, mode)
+    except OSError as err:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise OutputFolderError(f"cannot write to {target}: {cause(err)}") from err
     try:
         yield StagedFolder(path, target)
     finally:
         # Not committed: what was written; committed: the old folder, swapped out.
-        shutil.rmtree(path, ignore_errors=True)
+        shutil.rmtree(staging, ignore_errors=True)

@@ -1,4 +1,4 @@
-"""Writing outputs safely (lat_sim.data.output_folder): files whole or not at all, one
+"""Writing outputs safely (lat_sim.output_files): files whole or not at all, one
 writer per folder, folders replaced in one step; nothing written through a link."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from lat_sim.data import output_folder
-from lat_sim.data.output_folder import (
+from lat_sim import output_files
+from lat_sim.output_files import (
     FolderBusyError,
     OutputFolderError,
     atomic_write,
@@ -29,7 +29,7 @@ def test_atomic_write_leaves_the_old_file_on_failure(tmp_path: Path) -> None:
         stream.write(b"ne")
         raise OSError(28, "No space left on device")
 
-    with pytest.raises(OutputFolderError, match=r"a\.json: \[Errno 28\] No space left"):
+    with pytest.raises(OutputFolderError, match=r"a\.json: No space left on device$"):
         atomic_write(path, half)
     assert path.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
@@ -75,7 +75,7 @@ def test_a_lock_held_by_another_process(tmp_path: Path) -> None:
     out = tmp_path / "out"
     code = (
         "import sys, time\n"
-        "from lat_sim.data.output_folder import folder_lock\n"
+        "from lat_sim.output_files import folder_lock\n"
         f"with folder_lock({str(out)!r}, 'holder'):\n"
         "    print('locked', flush=True); sys.stdin.readline()\n"
     )
@@ -98,7 +98,7 @@ def test_a_staged_folder_replaces_the_target_only_on_commit(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, exchange: bool
 ) -> None:
     if not exchange:  # a system without renameat2: two renames
-        monkeypatch.setattr(output_folder, "_exchange", lambda a, b: False)
+        monkeypatch.setattr(output_files, "_exchange", lambda a, b: False)
     target = tmp_path / "out"
     target.mkdir()
     (target / "old.npz").write_text("old")
