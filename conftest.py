@@ -98,6 +98,60 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
         terminalreporter.write_line(message, red=True)
 
 
+# -- faults of the file system -------------------------------------------------
+
+
+class FullDisk:
+    """A file system that is full or refuses writes below chosen folders, injected at
+    the system calls every output goes through (``os.fsync`` of a written file, the
+    ``mkstemp`` of a temporary one), for tests that cannot mount a small tmpfs (no
+    root): the error is the kernel's own ``OSError`` (ENOSPC, EACCES)."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        import tempfile
+
+        self.full: list[tuple[Path, int]] = []
+        real_fsync, real_mkstemp = os.fsync, tempfile.mkstemp
+
+        def fsync(fd: int) -> None:
+            code = self._code(Path(os.readlink(f"/proc/self/fd/{fd}")))
+            if code is not None:
+                raise OSError(code, os.strerror(code))
+            real_fsync(fd)
+
+        def mkstemp(*args: object, **kwargs: object) -> tuple[int, str]:
+            folder = kwargs.get("dir")
+            if folder is not None:
+                code = self._code(Path(str(folder)) / "x")
+                if code is not None and code != __import__("errno").ENOSPC:
+                    raise OSError(code, os.strerror(code), str(folder))
+            return real_mkstemp(*args, **kwargs)  # type: ignore[arg-type]
+
+        monkeypatch.setattr(os, "fsync", fsync)
+        monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+
+    def _code(self, path: Path) -> int | None:
+        for folder, code in self.full:
+            if path.resolve().is_relative_to(folder.resolve()):
+                return code
+        return None
+
+    def fill(self, folder: Path, code: int | None = None) -> None:
+        """From now on writes below ``folder`` fail with ``code`` (default ENOSPC)."""
+        import errno
+
+        self.full.append((folder, errno.ENOSPC if code is None else code))
+
+    def free(self) -> None:
+        self.full.clear()
+
+
+@pytest.fixture
+def full_disk(monkeypatch: pytest.MonkeyPatch) -> FullDisk:
+    """:class:`FullDisk`: ``full_disk.fill(folder)`` makes writes below it fail."""
+    return FullDisk(monkeypatch)
+
+
 # -- fixtures of the 'ros' tests ---------------------------------------------
 #
 # Shared by the planner's, the sim's and the workspace's ros tests, so the

@@ -30,6 +30,7 @@ from lat_sim.closed_loop.driving_dynamics import (
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
+from lat_sim.output_files import atomic_write, atomic_write_text
 
 from lat_tuner.data import TuningData, fingerprint
 from lat_tuner.search.problem import scaled_like
@@ -71,9 +72,10 @@ def write_params_file(
         horizon_steps=first.horizon_steps,
         sample_time=first.ts,
     )
-    path.write_text(
+    atomic_write_text(
+        path,
         "# Tuned by lat_tuner tune; weights scaled like the DCFP.\n"
-        + parameters_yaml(parameters, PLANNER_NODE)
+        + parameters_yaml(parameters, PLANNER_NODE),
     )
 
 
@@ -346,7 +348,7 @@ def write_markdown(path: Path, report: dict[str, object]) -> None:
     ]
     for plot in report.get("plots", []):
         text.append(f"![{plot}]({plot})")
-    path.write_text("\n".join(text) + "\n")
+    atomic_write_text(path, "\n".join(text) + "\n")
 
 
 def plot_test_section(
@@ -382,7 +384,7 @@ def plot_test_section(
     for axis in axes:
         axis.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
     plt.close(fig)
 
 
@@ -423,7 +425,7 @@ def plot_driving_dynamics(
     axes[0].legend(loc="upper right", fontsize="small")
     axes[1].set_xlabel(f"t / s (section {section.name})")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
     plt.close(fig)
 
 
@@ -479,14 +481,14 @@ def add_speed_schedule(
     if block["kept"]:
         write_params_file(out / "tuned.yaml", schedule, sections)
     report["speed_schedule"] = block
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
 
 
 def add_ros_validation(out: Path, report: dict[str, object], validation: dict[str, object]) -> None:
     """Add a planner node's validation to report.json and report.md."""
     report["ros_validation"] = validation
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
 
 
@@ -500,7 +502,7 @@ def write_summary(
     report = summarize(result, data)
     tuned = scaled_like(result.tuned_cfp, result.dcfp)
     write_params_file(out / "tuned.yaml", tuned, data.train)
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
     return report, tuned
 
@@ -558,6 +560,6 @@ def write_outputs(
             "split": split,
             "section": sections[longest].name,
         }
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
     return report

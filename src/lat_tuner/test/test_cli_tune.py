@@ -1,6 +1,7 @@
 """``lat_tuner tune``: every option reaches what it is for; bad input is one line;
 a SIGKILLed run resumes to the uninterrupted result."""
 
+import errno
 import json
 import os
 import signal
@@ -622,7 +623,11 @@ def test_a_run_without_resume_keeps_another_runs_checkpoint(
 
 
 def test_out_that_is_a_file_or_not_writable_is_refused_before_tuning(
-    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    backend_calls: Calls,
+    full_disk: object,
 ) -> None:
     afile = tmp_path / "afile"
     afile.write_text("")
@@ -632,9 +637,81 @@ def test_out_that_is_a_file_or_not_writable_is_refused_before_tuning(
     locked.mkdir()
     locked.chmod(0o500)
     try:
-        if os.access(locked, os.W_OK):  # root ignores modes: refuse by the same check
-            monkeypatch.setattr(tune_cli.os, "access", lambda *_a, **_k: False)
+        if os.access(locked, os.W_OK):  # root ignores modes: the kernel's refusal injected
+            full_disk.fill(locked, errno.EACCES)  # type: ignore[attr-defined]
         code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, locked / "out")))
     finally:
         locked.chmod(0o700)
-    assert code == 2 and "is not writable" in err
+    assert code == 2 and "Permission denied" in err and str(locked / "out") in err
+    code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, Path("/proc/x"))))
+    assert code == 2 and "cannot write to /proc/x" in err
+    assert not any(backend_calls.values())
+
+
+def test_a_full_disk_is_one_line_before_tuning(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, full_disk: object
+) -> None:
+    full_disk.fill(tmp_path)  # type: ignore[attr-defined]
+    out = tmp_path / "t"
+    code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, out)))
+    assert code == 2 and f"--out: cannot write to {out}: No space left on device" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]
+
+
+def test_a_disk_full_at_the_report_keeps_the_old_one_and_resume_writes_it(
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    monkeypatch: pytest.MonkeyPatch,
+    full_disk: object,
+    quick_outputs: None,
+) -> None:
+    out = tmp_path / "t"
+    assert tune_cli.main(_args(prepared, out)) == 0
+    old = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / "checkpoint.npz").unlink()  # a new tuning into the old folder
+    real = tune_cli.write_outputs
+
+    def full_then_write(*args: object, **kwargs: object) -> object:
+        full_disk.fill(out)  # type: ignore[attr-defined]
+        return real(*args, **kwargs)  # type: ignore[operator]
+
+    monkeypatch.setattr(tune_cli, "write_outputs", full_then_write)
+    capsys.readouterr()
+    code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, out, seed="4")))
+    assert code == 1 and "No space left on device" in err and "--resume writes the report" in err
+    now = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert {k: v for k, v in now.items() if k != "checkpoint.npz"} == {
+        k: v for k, v in old.items() if k != "checkpoint.npz"
+    }  # the old report, byte for byte, and nothing half-written beside it
+    full_disk.free()  # type: ignore[attr-defined]
+    monkeypatch.setattr(tune_cli, "write_outputs", real)
+    assert tune_cli.main(_args(prepared, out, seed="4", resume="")) == 0
+    assert _report(out)["seed"] == 4
+
+
+def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_last_one_is_kept(
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    monkeypatch: pytest.MonkeyPatch,
+    full_disk: object,
+    quick_outputs: None,
+) -> None:
+    out = tmp_path / "t"
+    real = tune_cli.tune
+
+    def fill_after_first(*args: object, **kwargs: object) -> object:
+        seen = kwargs.pop("on_generation")
+
+        def on_generation(record: object, best: object) -> None:
+            seen(record, best)  # type: ignore[operator]
+            full_disk.fill(out)  # type: ignore[attr-defined]
+
+        return real(*args, on_generation=on_generation, **kwargs)  # type: ignore[operator]
+
+    monkeypatch.setattr(tune_cli, "tune", fill_after_first)
+    code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, out, maxiter="3")))
+    assert code == 1 and "checkpoint.npz: No space left on device" in err and "--resume" in err
+    assert read_checkpoint(out / "checkpoint.npz").generation == 1
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint.npz"]

@@ -9,7 +9,6 @@ Example::
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,7 +17,7 @@ import numpy as np
 from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
-from lat_sim.output_files import folder_lock
+from lat_sim.output_files import OutputFolderError, folder_lock, probe_output
 from lat_sim.errors import SimError
 
 from lat_tuner.backends.base import check_backend_options, make_backend
@@ -214,14 +213,16 @@ def validate(out: Path, report: dict[str, object], result: object, data: object)
 
 
 def check_out_folder(parser: OneLineArgumentParser, out: Path) -> None:
-    """Before anything is evaluated: --out is a folder that can be written (or made)."""
+    """Before anything is evaluated: --out is a folder that can be written (or made): a
+    file written and removed there (a full disk, no permission, a path under /proc)."""
     if out.exists() and not out.is_dir():
         parser.error(f"--out {out} exists and is not a folder")
     if out.is_symlink():
         parser.error(f"--out {out} is a link: give the folder itself")
-    parent = next((p for p in (out, *out.parents) if p.exists()), Path("."))
-    if not os.access(parent, os.W_OK | os.X_OK):
-        parser.error(f"--out {out}: {parent} is not writable")
+    try:
+        probe_output(out)
+    except OutputFolderError as err:
+        parser.error(f"--out: {err}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -308,6 +309,12 @@ def run(
             "continue with --resume",
             130,
         )
+    except OutputFolderError as err:  # the checkpoint: the one before is intact
+        fail(
+            PROG,
+            f"{err}; the last complete generation is kept in {checkpoint}: free space or "
+            "fix the folder, then continue with --resume",
+        )
     except (TunerError, SimError) as err:
         fail(PROG, str(err))
     finally:
@@ -317,7 +324,12 @@ def run(
     try:
         report = write_outputs(args.out, result, data, plots=not args.no_plots)
     except (SimError, OSError) as err:
-        fail(PROG, f"tuning done but writing the report failed: {err}")
+        fail(
+            PROG,
+            f"tuning done but writing the report failed: {err}; each report file is the "
+            f"old one or none, the tuning is kept in {checkpoint}: free space or fix the "
+            "folder, then --resume writes the report",
+        )
     print_table(report)
     if args.speed_bands:
         speed_schedule(args, report, result, data, settings)

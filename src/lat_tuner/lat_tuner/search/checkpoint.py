@@ -6,24 +6,25 @@ see :mod:`lat_tuner.search.scipy_de_state` for DE and
 the optimizer (``de`` or ``cmaes``), the generation count, evaluations,
 elapsed time, the history, the random generator's state, the release of the
 optimizer's library and the identity of the tuning (seed, settings, data
-fingerprint, DCFP, backend, ...). It is written to a temporary
-file in the same folder and moved over the old one with ``os.replace``, so a
-kill at any moment leaves the previous or the new generation, never a mix.
+fingerprint, DCFP, backend, ...). It is written with
+:func:`lat_sim.output_files.atomic_write` (a temporary file in the same folder,
+synced, renamed over the old one), so a kill or a full disk at any moment leaves
+the previous or the new generation, never a mix; a failed write is an
+:class:`~lat_sim.output_files.OutputFolderError` (an ``OSError``) naming the file.
 Reading checks everything it can without the solver and raises
 :class:`CheckpointError` with one line naming the file and the problem.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
 import zipfile
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+from lat_sim.output_files import atomic_write
 from numpy.typing import NDArray
 
 from lat_tuner.errors import CheckpointError
@@ -88,8 +89,11 @@ def normalized(identity: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_checkpoint(path: Path, data: CheckpointData) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file + ``os.replace``)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write ``data`` to ``path`` whole or not at all (:func:`atomic_write`).
+
+    Raises:
+        OutputFolderError: the file cannot be written (one line: path and cause).
+    """
     meta = {
         "format": FORMAT,
         "generation": data.generation,
@@ -104,17 +108,7 @@ def write_checkpoint(path: Path, data: CheckpointData) -> None:
     }
     arrays = {f"{_SOLVER}{name}": array for name, array in data.solver.arrays.items()}
     arrays["meta"] = np.asarray(json.dumps(meta, default=_jsonable))
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as stream:
-            np.savez(stream, **arrays)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
+    atomic_write(path, lambda stream: np.savez(stream, **arrays))
 
 
 def _history(rows: object, where: str) -> list[Generation]:
