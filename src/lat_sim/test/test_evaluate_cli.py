@@ -96,3 +96,18 @@ def test_bad_section_file_gives_one_line_and_exit_1(
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert "broken.npz: array 'v_sim' is not finite (NaN or inf) at index 4" in err
+
+
+@pytest.mark.parametrize("evaluator", ["reference", "fast"])
+def test_sections_of_different_horizons_are_one_line_naming_two(
+    tmp_path: Path, capsys: pytest.CaptureFixture, evaluator: str
+) -> None:
+    a, b = random_sections(3, 2, duration_s=(6.0, 8.0))
+    save_section(a, tmp_path / f"{a.name}.npz")
+    save_section(b.with_horizon(20), tmp_path / f"{b.name}.npz")
+    argv = ["--prepared", str(tmp_path), "--cfp", CFP, "--dcfp", DCFP, "--evaluator", evaluator]
+    with pytest.raises(SystemExit) as info:
+        evaluate_cli.main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 1 and err.count("\n") == 1 and "Traceback" not in err
+    assert f"sections {a.name} and {b.name} differ in their horizon N (30 and 20)" in err

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
-from lat_sim.closed_loop.section import PreparedSection, load_sections
+from lat_sim.closed_loop.section import PreparedSection, check_one_planner, load_sections
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.prepare import PrepareOptions, prepare_drive, section_names
 from lat_sim.data.split import PAPER_TEST_FRACTION, split_sections
@@ -57,18 +57,29 @@ def load_tuning_data(
     if test_fraction is not None:
         check_test_fraction(test_fraction)
     try:
+        if len(paths) == 1:
+            halves = [(paths[0] / half).is_dir() for half in ("train", "test")]
+            if halves[0] != halves[1]:
+                there, missing = ("train", "test") if halves[0] else ("test", "train")
+                raise TunerError(
+                    f"{paths[0]} holds {there}/ but no {missing}/: give a folder with both "
+                    f"(prepare --split), or the {there}/ folder itself to split it here"
+                )
         if len(paths) == 1 and (paths[0] / "train").is_dir() and (paths[0] / "test").is_dir():
             if test_fraction is not None:
                 raise TunerError(
                     f"{paths[0]} is already split into train/ and test/: a test fraction "
                     "applies only to data split here"
                 )
-            return TuningData(
+            given = TuningData(
                 load_sections(paths[0] / "train"),
                 load_sections(paths[0] / "test"),
                 str(paths[0]),
                 "given",
             )
+            # One tuned parameter file serves every section: one N, Ts and bounds.
+            check_one_planner([*given.train, *given.test])
+            return given
         bags: list[Path] = []
         prepared: list[Path] = []
         for path in paths:
@@ -89,6 +100,7 @@ def load_tuning_data(
             sections.extend(
                 prepare_drive(read_raw_bag(bag), stem, options or PrepareOptions()).sections
             )
+        check_one_planner(sections)  # one tuned parameter file serves them all
         fraction = PAPER_TEST_FRACTION if test_fraction is None else test_fraction
         if fraction == 0.0:  # no test set: a single section can be tuned too
             return TuningData(sections, [], ", ".join(map(str, paths)), "none (no test set)")

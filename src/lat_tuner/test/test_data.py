@@ -1,5 +1,6 @@
 """Tuning data: given splits, splits made here, bags, and the data fingerprint."""
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -111,3 +112,31 @@ def test_the_fingerprint_follows_names_values_and_order(small_data: tuple) -> No
     assert fingerprint(train[:-1]) != digest
     changed = train[0].__class__(**{**train[0].__dict__, "delta_d": train[0].delta_d + 1e-12})
     assert fingerprint([changed, *train[1:]]) != digest
+
+
+@pytest.mark.parametrize(
+    ("change", "what"),
+    [
+        (lambda s: s.with_horizon(20), "horizon N (30 and 20)"),
+        (lambda s: dataclasses.replace(s, ts=0.05, t=s.t / 2), "sample time Ts (0.1 and 0.05)"),
+        (lambda s: dataclasses.replace(s, u_max=0.5), "bound u_max (inf and 0.5)"),
+    ],
+)
+def test_sections_one_planner_cannot_run_are_refused_naming_two(
+    tmp_path: Path, small_data: tuple, change: object, what: str
+) -> None:
+    sections = list(small_data[0] + small_data[1])
+    sections[3] = change(sections[3])  # type: ignore[operator]
+    for section in sections:
+        save_section(section, tmp_path / "mixed" / f"{section.name}.npz")
+    first, other = sorted(s.name for s in sections)[0], sections[3].name
+    with pytest.raises(TunerError, match=re.escape(f"{first} and {other} differ in their {what}")):
+        load_tuning_data([tmp_path / "mixed"])
+
+
+def test_a_folder_with_only_train_says_what_is_missing(prepared: Path) -> None:
+    import shutil
+
+    shutil.rmtree(prepared / "test")
+    with pytest.raises(TunerError, match=r"holds train/ but no test/: give a folder with both"):
+        load_tuning_data([prepared])

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from lat_sim.cli.arguments import OneLineArgumentParser, cfp_argument, dcfp_argument, fail
 from lat_sim.closed_loop.evaluation import Evaluation
 from lat_sim.closed_loop.evaluators import EVALUATORS, evaluate
-from lat_sim.closed_loop.section import load_sections
+from lat_sim.closed_loop.section import check_one_planner, load_sections
 from lat_sim.errors import SimError
 
 PROG = "lat_sim evaluate"
@@ -71,6 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         sections = load_sections(args.prepared)
+        check_one_planner(sections, planner_settings=False)  # a CFP is any Ts's
         result = evaluate(sections, args.cfp, args.dcfp, args.evaluator)
     except SimError as err:
         fail(PROG, str(err))

@@ -33,6 +33,7 @@ from lat_sim.cli.arguments import (
 )
 from lat_sim.cli.evaluate import format_table
 from lat_sim.cli.ros_session import ros_session
+from lat_sim.closed_loop.section import check_one_planner
 from lat_sim.data.inputs import load_drive_sections
 from lat_sim.errors import SimError
 
@@ -108,6 +109,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
     try:
         sections = load_drive_sections(args.bags)
+        check_one_planner(sections)  # one planner node serves them all
         sim_node.planner_parameters_for(sections)
     except SimError as err:
         fail(prog, str(err))

@@ -37,7 +37,7 @@ v_plan_last   (M,)        planned speed at tau = N (the longitudinal plan's last
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -389,3 +389,29 @@ def load_sections(paths: str | Path | Iterable[str | Path]) -> list[PreparedSect
     if isinstance(paths, (str, Path)):
         paths = [paths]
     return [load_section(p) for given in paths for p in section_paths(given)]
+
+
+def check_one_planner(sections: Sequence[PreparedSection], planner_settings: bool = True) -> None:
+    """Refuse sections that one planner cannot run: a different horizon N, and with
+    ``planner_settings`` (one parameter file or planner node serves all sections: tune,
+    experiment, replay) a different sample time Ts or input bounds (u_min, u_max).
+
+    Raises:
+        SectionFormatError: one line naming the first two sections that differ, and how.
+    """
+    if not sections:
+        return
+    first = sections[0]
+    keys: list[tuple[str, str]] = [("horizon_steps", "horizon N")]
+    if planner_settings:
+        keys += [("ts", "sample time Ts"), ("u_min", "bound u_min"), ("u_max", "bound u_max")]
+    for other in sections[1:]:
+        for key, label in keys:
+            mine, theirs = getattr(first, key), getattr(other, key)
+            if mine != theirs:
+                raise SectionFormatError(
+                    f"sections {first.name} and {other.name} differ in their {label} "
+                    f"({mine:g} and {theirs:g}): one planner runs all sections, prepare "
+                    "them alike (the same --horizon, --ts, --u-min, --u-max) or pass them "
+                    "separately"
+                )
