@@ -413,9 +413,7 @@ def staged_folder(target: str | Path, make: bool = True) -> Iterator[StagedFolde
     try:
         _remove_stale_staging(target)
         staging = Path(
-            tempfile.mkdtemp(
-                prefix=f"{_staging_prefix(target)}{os.getpid()}-", dir=target.parent
-            )
+            tempfile.mkdtemp(prefix=f"{_staging_prefix(target)}{os.getpid()}-", dir=target.parent)
         )
     except OSError as err:
         raise OutputFolderError(f"cannot write to {target}: {_where(err, target)}") from err

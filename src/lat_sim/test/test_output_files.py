@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from lat_sim import output_files
 from lat_sim.output_files import (
     FolderBusyError,
     OutputFolderError,
@@ -20,6 +19,8 @@ from lat_sim.output_files import (
     lock_path,
     staged_folder,
 )
+
+from lat_sim import output_files
 
 
 def test_atomic_write_leaves_the_old_file_on_failure(tmp_path: Path) -> None:

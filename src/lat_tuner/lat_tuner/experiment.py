@@ -10,26 +10,41 @@ With several optimizers (``--optimizer de,cmaes``) every set is tuned by each,
 and :func:`comparison_markdown` sets them side by side: the test J each
 reaches and the candidate evaluations each needs to come within 0.5 % of the
 better of the two (on the best train J of the per-generation history).
+
+An experiment resumes: with a ``checkpoints`` folder each set's tuning writes its
+own checkpoint there after every generation (``<set>_<optimizer>.npz``, what
+``tune`` writes), and ``resume`` continues each from it, so a killed experiment
+continues to exactly the uninterrupted run's costs (a finished set's checkpoint
+gives its result again without a generation; only the times differ).
+
+Repeats (``experiment --repeats K``, issue 21): the protocol over K draws of the
+split, seeds ``seed .. seed + K - 1`` (:func:`split_draws`), summarised by
+:func:`repeats_summary` (mean and sample standard deviation of the draws' mean
+test changes, draws that improved, per set the mean and spread).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.section import PreparedSection
+from lat_sim.data.split import PAPER_TEST_FRACTION, split_sections
+from lat_sim.errors import SimError
 
 from lat_tuner.backends.base import make_backend
 from lat_tuner.data import TuningData
+from lat_tuner.errors import TunerError
 from lat_tuner.neutral import PAPER_MEAN_ABS_DEVIATIONS, Deviations, deviations, neutral_weights
 from lat_tuner.paper_sets import PAPER_RELATIVE_CHANGES_PERCENT
 from lat_tuner.search import Generation, SearchSettings
 from lat_tuner.search.problem import scaled_like
-from lat_tuner.tune import TuneResult, tune
+from lat_tuner.tune import TuneResult, check_checkpoint, tune
 
 FACTOR_RANGE = (0.25, 4.0)
 WITHIN = 0.005  # "within 0.5 % of the better" (comparison_markdown)
@@ -70,6 +85,29 @@ def generate_dcfps(
     ]
 
 
+def split_draws(
+    sections: Sequence[PreparedSection], source: str, seed: int, repeats: int
+) -> list[TuningData]:
+    """``repeats`` train/test splits of the same sections by whole sections (the
+    paper's test share), split seeds ``seed .. seed + repeats - 1``: the draws of
+    ``experiment --repeats``."""
+    if repeats < 1:
+        raise TunerError(f"repeats must be >= 1, got {repeats}")
+    draws = []
+    for r in range(repeats):
+        try:
+            split = split_sections(sections, PAPER_TEST_FRACTION, seed + r)
+        except SimError as err:
+            raise TunerError(str(err)) from err
+        draws.append(TuningData(split.train, split.test, source, f"made (seed {seed + r})"))
+    return draws
+
+
+def checkpoint_name(name: str, settings: SearchSettings) -> str:
+    """The file of one set's tuning in an experiment's checkpoint folder."""
+    return f"{name}_{settings.optimizer}.npz"
+
+
 def run_experiment(
     data: TuningData,
     sets: Sequence[tuple[str, DesiredCostFunctionParameters]],
@@ -78,18 +116,30 @@ def run_experiment(
     backend: str = "inprocess",
     scheduler: str | None = None,
     workers: int | None = None,
+    checkpoints: Path | None = None,
+    resume: bool = False,
+    on_outcome: Callable[[SetOutcome], None] | None = None,
 ) -> list[SetOutcome]:
     """Tune each set on ``data.train`` with ``settings`` (the same seed for every
     set) on the named backend, and judge it on ``data.test`` with the fast
     evaluator. A sequence of settings (one per optimizer) tunes every set with
-    each, in that order: the outcomes are set by set, optimizer by optimizer."""
+    each, in that order: the outcomes are set by set, optimizer by optimizer.
+
+    ``checkpoints``: a folder where each set's tuning keeps its checkpoint
+    (:func:`checkpoint_name`); ``resume`` continues every set whose checkpoint is
+    there (a finished one gives its result again). ``on_outcome`` is called with
+    each finished set's outcome."""
     searches = [settings] if isinstance(settings, SearchSettings) else list(settings)
     outcomes = []
     for (name, dcfp), search in ((s, search) for s in sets for search in searches):
         start = time.perf_counter()
+        checkpoint = None if checkpoints is None else checkpoints / checkpoint_name(name, search)
+        again = resume and checkpoint is not None and checkpoint.exists()
+        if again and checkpoint is not None:  # refused before a backend is started
+            check_checkpoint(checkpoint, data.train, dcfp, search, backend)
         evaluator = make_backend(backend, data.train, dcfp, scheduler=scheduler, workers=workers)
         try:
-            result = tune(data.train, dcfp, search, evaluator)
+            result = tune(data.train, dcfp, search, evaluator, checkpoint=checkpoint, resume=again)
         finally:
             evaluator.close()
         tuned = scaled_like(result.tuned_cfp, dcfp)
@@ -108,7 +158,117 @@ def run_experiment(
                 deviations(data.test, tuned),
             )
         )
+        if on_outcome is not None:
+            on_outcome(outcomes[-1])
     return outcomes
+
+
+def _sample_sd(values: Sequence[float]) -> float | None:
+    """The sample standard deviation (ddof 1); None for fewer than 2 values."""
+    return float(np.std(values, ddof=1)) if len(values) > 1 else None
+
+
+class SetSpread(NamedTuple):
+    """One set's relative test change over the draws."""
+
+    mean_test_change: float
+    sd_test_change: float | None  # sample standard deviation; None with one draw
+    improved_draws: int
+
+
+class RepeatsSummary(NamedTuple):
+    """The spread of the protocol's result over draws, for one optimizer. Changes are
+    fractions (-0.1: a 10 % lower test J)."""
+
+    optimizer: str
+    draw_mean_test_changes: list[float]  # each draw's mean relative test change
+    mean_test_change: float
+    sd_test_change: float | None  # sample standard deviation (ddof 1); None: one draw
+    improved_draws: int  # draws whose mean change is < 0
+    sets: dict[str, SetSpread]
+
+    @property
+    def draws(self) -> int:
+        return len(self.draw_mean_test_changes)
+
+    def as_json(self) -> dict[str, object]:
+        """``experiment.json`` ``summary``."""
+        return {
+            "optimizer": self.optimizer,
+            "draws": self.draws,
+            "draw_mean_test_changes": self.draw_mean_test_changes,
+            "mean_test_change": self.mean_test_change,
+            "sd_test_change": self.sd_test_change,
+            "improved_draws": self.improved_draws,
+            "sets": {name: spread._asdict() for name, spread in self.sets.items()},
+        }
+
+
+def _sample_sd(values: Sequence[float]) -> float | None:
+    return float(np.std(values, ddof=1)) if len(values) > 1 else None
+
+
+def repeats_summary(draws: Sequence[Sequence[SetOutcome]], optimizer: str) -> RepeatsSummary:
+    """Each draw's mean relative test change over its sets (of ``optimizer``), their
+    mean and sample standard deviation, the draws that improved, and per set the mean,
+    sample standard deviation and improved draws of its change."""
+    means: list[float] = []
+    per_set: dict[str, list[float]] = {}
+    for outcomes in draws:
+        mine = [o for o in outcomes if o.optimizer == optimizer]
+        means.append(float(np.mean([o.relative_change for o in mine])))
+        for o in mine:
+            per_set.setdefault(o.name, []).append(o.relative_change)
+    return RepeatsSummary(
+        optimizer,
+        means,
+        float(np.mean(means)),
+        _sample_sd(means),
+        sum(m < 0 for m in means),
+        {
+            name: SetSpread(
+                float(np.mean(changes)), _sample_sd(changes), sum(c < 0 for c in changes)
+            )
+            for name, changes in per_set.items()
+        },
+    )
+
+
+def _percent(value: float) -> str:
+    return f"{100 * value:+.2f} %"
+
+
+def _points(value: float | None) -> str:
+    return "n/a (one draw)" if value is None else f"{100 * value:.2f} points"
+
+
+def repeats_markdown(summary: RepeatsSummary, split_seeds: Sequence[int]) -> str:
+    """The tables of a :class:`RepeatsSummary`: one row per draw, one per set."""
+    lines = [
+        f"Over {summary.draws} draws of the split ({summary.optimizer}):",
+        "",
+        "| draw | split seed | mean test change |",
+        "|---|---|---|",
+    ]
+    lines += [
+        f"| {i + 1} | {seed} | {_percent(m)} |"
+        for i, (seed, m) in enumerate(zip(split_seeds, summary.draw_mean_test_changes, strict=True))
+    ]
+    lines += [
+        "",
+        f"Mean test change {_percent(summary.mean_test_change)}, standard deviation "
+        f"{_points(summary.sd_test_change)}; {summary.improved_draws} of {summary.draws} "
+        "draws improved. The paper: -4.13 % (7 of 10 sets), one draw.",
+        "",
+        "| set | mean test change | standard deviation | draws improved |",
+        "|---|---|---|---|",
+    ]
+    for name, row in summary.sets.items():
+        lines.append(
+            f"| {name} | {_percent(row.mean_test_change)} | {_points(row.sd_test_change)} | "
+            f"{row.improved_draws} of {summary.draws} |"
+        )
+    return "\n".join(lines)
 
 
 def table_markdown(outcomes: Sequence[SetOutcome]) -> str:

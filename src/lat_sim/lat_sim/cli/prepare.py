@@ -34,12 +34,6 @@ from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, see
 from lat_sim.closed_loop.section import PreparedSection, save_section
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import BagTopics
-from lat_sim.output_files import (
-    OutputFolderError,
-    atomic_write_text,
-    folder_lock,
-    staged_folder,
-)
 from lat_sim.data.prepare import PrepareOptions, prepare_drive, section_names
 from lat_sim.data.split import (
     PAPER_TEST_FRACTION,
@@ -48,6 +42,12 @@ from lat_sim.data.split import (
     split_sections,
 )
 from lat_sim.errors import SimError
+from lat_sim.output_files import (
+    OutputFolderError,
+    atomic_write_text,
+    folder_lock,
+    staged_folder,
+)
 
 PROG = "lat_sim prepare"
 

@@ -44,8 +44,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from lat_sim.output_files import atomic_write
 from lat_sim.errors import SectionFormatError
+from lat_sim.output_files import atomic_write
 
 ARRAY_NAMES = (
     "t",

@@ -1,4 +1,5 @@
-"""Options shared by ``tune`` and ``experiment``: the DCFP, the search settings, the backend.
+"""Options shared by ``tune`` and ``experiment``: the DCFP, the search settings, the
+backend, and the check of ``--out`` before any work.
 
 Each option is written once here, and turned into its value (a DCFP, a
 :class:`~lat_tuner.search.DESettings` or :class:`~lat_tuner.search.CMAESSettings`)
@@ -9,9 +10,11 @@ one optimizer given for the other alone is refused with one line.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
+from lat_sim.output_files import OutputFolderError, probe_output
 
 from lat_tuner.backends.base import BACKENDS
 from lat_tuner.paper_sets import SET_NAMES, paper_dcfp
@@ -227,3 +230,16 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="dask: LocalCluster workers (default: one per core); ros: planner pairs (default 1)",
     )
+
+
+def check_out_folder(parser: argparse.ArgumentParser, out: Path) -> None:
+    """Before anything is evaluated: --out is a folder that can be written (or made): a
+    file written and removed there (a full disk, no permission, a path under /proc)."""
+    if out.exists() and not out.is_dir():
+        parser.error(f"--out {out} exists and is not a folder")
+    if out.is_symlink():
+        parser.error(f"--out {out} is a link: give the folder itself")
+    try:
+        probe_output(out)
+    except OutputFolderError as err:
+        parser.error(f"--out: {err}")

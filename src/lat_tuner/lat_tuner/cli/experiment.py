@@ -3,11 +3,22 @@
 Each set is tuned on the training data and judged on the test data; prints
 a table like the paper's Tables 2-3 and writes experiment.md / .json.
 
+One experiment at a time writes ``--out`` (a lock beside it, as tune's); ``--out`` is
+probed by a write before any tuning. Each set's tuning keeps its checkpoint in
+``OUT/checkpoints/draw_<i>/<set>_<optimizer>.npz`` after every generation, and
+``OUT/experiment_state.json`` says what the experiment is and which sets are
+finished: a killed or interrupted experiment continues with ``--resume`` to the
+uninterrupted run's costs, bit for bit. ``--repeats K`` runs the protocol over K
+draws of the split (split seeds seed .. seed+K-1, the paper's test share; a folder
+split into train/ and test/ is pooled and split again) and adds the spread of the
+result over the draws (``repeats`` and ``summary`` in experiment.json).
+
 Example::
 
     experiment --data .cache/dataset/prepared --sets A-J --seed 1 --out out/experiment
     experiment --data bags --generate 5 --seed 1 --out out/generated
     experiment --data .cache/dataset/prepared --sets A-J --optimizer de,cmaes --out out/both
+    experiment --data bags --sets A-J --repeats 5 --seed 1 --out out/repeats
 """
 
 from __future__ import annotations
@@ -21,26 +32,41 @@ from dataclasses import asdict
 from pathlib import Path
 
 from lat_planner.planner_parameters import PARAMETER_SPECS
-from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_planner.weights import DesiredCostFunctionParameters
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, positive_int
 from lat_sim.data.prepare import PrepareOptions
 from lat_sim.errors import SimError
+from lat_sim.output_files import OutputFolderError, atomic_write_text, folder_lock
 
 from lat_tuner import horizon_study
 from lat_tuner.backends.base import check_backend_options
-from lat_tuner.cli.arguments import add_backend_arguments, add_search_arguments, search_settings
-from lat_tuner.data import load_tuning_data
+from lat_tuner.cli.arguments import (
+    add_backend_arguments,
+    add_search_arguments,
+    check_out_folder,
+    search_settings,
+)
+from lat_tuner.data import TuningData, load_tuning_data
 from lat_tuner.errors import TunerError
 from lat_tuner.experiment import (
+    SetOutcome,
     comparison_markdown,
     deviations_markdown,
     generate_dcfps,
+    repeats_markdown,
+    repeats_summary,
     run_experiment,
+    split_draws,
     table_markdown,
 )
 from lat_tuner.paper_sets import SET_NAMES, paper_dcfp
+from lat_tuner.search.checkpoint import normalized
 from lat_tuner.search.problem import scaled_like
+from lat_tuner.search.settings import SearchSettings
 
 PROG = "lat_tuner experiment"
+STATE_FILE = "experiment_state.json"
+CHECKPOINTS = "checkpoints"
 
 
 def parse_sets(text: str) -> list[str]:
@@ -153,13 +179,16 @@ def _study(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
             "cost_per_second": "J Ts / T: the stage cost summed times Ts, per second of data",
             "cells": [c.as_json() for c in cells],
         }
-        (args.out / "horizon_study.json").write_text(json.dumps(summary, indent=2) + "\n")
-        (args.out / "horizon_study.md").write_text(
-            f"# Horizon and sample-time study (set {names[0]})\n\n{table}\n"
+        atomic_write_text(args.out / "horizon_study.json", json.dumps(summary, indent=2) + "\n")
+        atomic_write_text(
+            args.out / "horizon_study.md",
+            f"# Horizon and sample-time study (set {names[0]})\n\n{table}\n",
         )
         horizon_study.heat_map(cells, args.out / "horizon_study.png")
+    except OutputFolderError as err:
+        fail(PROG, f"study done but writing it failed: {err}")
     except OSError as err:
-        fail(PROG, f"cannot write to {args.out}: {err}")
+        fail(PROG, f"study done but writing it failed: cannot write to {args.out}: {err}")
     print(table)
     return 0
 
@@ -175,6 +204,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="instead: K sets from neutral weights x factors in [0.25, 4]",
     )
     parser.add_argument("--out", required=True, type=Path, metavar="DIR")
+    parser.add_argument(
+        "--repeats",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="run the protocol over K draws of the train/test split, split seeds "
+        "seed..seed+K-1 (default 1: the one split, as given or drawn with --seed)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help=f"continue the experiment in DIR ({STATE_FILE}, {CHECKPOINTS}/)",
+    )
     study = parser.add_argument_group(
         "horizon and sample-time study (raw bags in --data, prepared once per Ts; one set)"
     )
@@ -190,42 +232,97 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_search_arguments(parser, several=True)
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
-    if args.horizons is not None or args.sample_times is not None:
-        return _study(parser, args)
+    study_asked = args.horizons is not None or args.sample_times is not None
+    if study_asked and (args.repeats != 1 or args.resume):
+        parser.error("--repeats and --resume are for the protocol, not the horizon study")
+    if not study_asked:
+        try:
+            searches = [search_settings(args, name) for name in args.optimizer]
+            check_backend_options(args.backend, args.scheduler, args.workers)
+            if args.generate is not None and args.generate < 1:
+                raise ValueError(f"--generate must be >= 1, got {args.generate}")
+            if args.generate is not None and args.sets is not None:
+                raise ValueError("--sets and --generate exclude each other: give one")
+            names = [] if args.generate else parse_sets(args.sets or "A-J")
+        except (ValueError, TunerError) as err:
+            parser.error(str(err))
+    check_out_folder(parser, args.out)
     try:
-        searches = [search_settings(args, name) for name in args.optimizer]
-        check_backend_options(args.backend, args.scheduler, args.workers)
-        if args.generate is not None and args.generate < 1:
-            raise ValueError(f"--generate must be >= 1, got {args.generate}")
-        if args.generate is not None and args.sets is not None:
-            raise ValueError("--sets and --generate exclude each other: give one")
-        names = [] if args.generate else parse_sets(args.sets or "A-J")
-    except (ValueError, TunerError) as err:
-        parser.error(str(err))
-    try:
-        data = load_tuning_data(args.data, seed=args.seed)
-        if args.generate:
-            sets = generate_dcfps(data.train, args.generate, args.seed)
-        else:
-            sets = [(name, paper_dcfp(name)) for name in names]
-        outcomes = run_experiment(
-            data,
-            sets,
-            searches,
-            backend=args.backend,
-            scheduler=args.scheduler,
-            workers=args.workers,
-        )
-    except (TunerError, SimError) as err:
+        with folder_lock(args.out, PROG):  # one experiment per --out, held to the end
+            if study_asked:
+                return _study(parser, args)
+            return _protocol(args, searches, names)
+    except SimError as err:  # the lock: busy, or the folder cannot be written
         fail(PROG, str(err))
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted", 130)
-    table = table_markdown(outcomes) + "\n\n" + deviations_markdown(outcomes)
-    if len(searches) > 1:
-        table += "\n\n" + comparison_markdown(outcomes)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "experiment.md").write_text("# Experiment\n\n" + table + "\n")
-    records = [
+
+
+def _draws(args: argparse.Namespace) -> tuple[list[TuningData], list[int | None]]:
+    """The data of each draw and its split seed (None: the split given in --data)."""
+    if args.repeats == 1:
+        data = load_tuning_data(args.data, seed=args.seed)
+        return [data], [None if data.split == "given" else args.seed]
+    paths = [Path(p) for p in args.data]
+    if len(paths) == 1 and (paths[0] / "train").is_dir():
+        given = load_tuning_data(paths, seed=args.seed)
+        sections, source = [*given.train, *given.test], given.source
+    else:
+        pooled = load_tuning_data(paths, test_fraction=0.0)
+        sections, source = pooled.train, pooled.source
+    seeds = list(range(args.seed, args.seed + args.repeats))
+    return split_draws(sections, source, args.seed, args.repeats), list(seeds)
+
+
+def _identity(
+    args: argparse.Namespace,
+    searches: Sequence[SearchSettings],
+    sets: Sequence[tuple[str, DesiredCostFunctionParameters]],
+    draws: Sequence[TuningData],
+) -> dict[str, object]:
+    """What a resumed experiment must share with the one it continues."""
+    from lat_tuner.data import fingerprint
+
+    return normalized(
+        {
+            "data": [str(p) for p in args.data],
+            "sets": [[name, asdict(dcfp)] for name, dcfp in sets],
+            "settings": [asdict(s) for s in searches],
+            "backend": args.backend,
+            "seed": args.seed,
+            "repeats": args.repeats,
+            "draws": [[fingerprint(d.train), fingerprint(d.test)] for d in draws],
+        }
+    )
+
+
+def _write_state(path: Path, identity: dict[str, object], finished: list[str]) -> None:
+    state = {"identity": identity, "finished": finished}
+    atomic_write_text(path, json.dumps(state, indent=2) + "\n")
+
+
+def _resumed_state(path: Path, identity: dict[str, object]) -> list[str]:
+    """The finished sets of the experiment in ``path``, refused unless it is this one."""
+    try:
+        state = json.loads(path.read_text())
+        stored, finished = state["identity"], list(state["finished"])
+    except FileNotFoundError:
+        fail(PROG, f"--resume: {path.parent} holds no experiment to continue ({path} is missing)")
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        fail(PROG, f"--resume: {path} is not an experiment's state: {err}")
+    if not isinstance(stored, dict):
+        fail(PROG, f"--resume: {path} is not an experiment's state")
+    differ = [key for key in identity if stored.get(key) != identity[key]]
+    if differ:
+        fail(
+            PROG,
+            f"--resume: {path.parent} holds another experiment (its {', '.join(differ)} "
+            "differ from these options): give the options it was started with, or "
+            "another --out",
+        )
+    return [str(f) for f in finished]
+
+
+def _records(outcomes: Sequence[SetOutcome]) -> list[dict[str, object]]:
+    return [
         {
             "set": o.name,
             "optimizer": o.optimizer,
@@ -250,17 +347,128 @@ def main(argv: Sequence[str] | None = None) -> int:
         }
         for o in outcomes
     ]
-    summary = {
+
+
+def _tables(outcomes: Sequence[SetOutcome], several: bool) -> str:
+    table = table_markdown(outcomes) + "\n\n" + deviations_markdown(outcomes)
+    if several:
+        table += "\n\n" + comparison_markdown(outcomes)
+    return table
+
+
+def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: list[str]) -> int:
+    """Load, tune every set of every draw (checkpointed), write the outputs (under the
+    lock of ``--out``)."""
+    state_path, checkpoints = args.out / STATE_FILE, args.out / CHECKPOINTS
+    if not args.resume and (state_path.exists() or checkpoints.exists()):
+        fail(
+            PROG,
+            f"{args.out} holds an earlier experiment ({STATE_FILE}, {CHECKPOINTS}/): "
+            "continue it with --resume, or choose another --out",
+        )
+    try:
+        draws, split_seeds = _draws(args)
+        if args.generate:
+            sets = generate_dcfps(draws[0].train, args.generate, args.seed)
+        else:
+            sets = [(name, paper_dcfp(name)) for name in names]
+        identity = _identity(args, searches, sets, draws)
+        if args.resume:
+            finished = _resumed_state(state_path, identity)
+        else:
+            finished = []
+            _write_state(state_path, identity, finished)
+        by_draw: list[list[SetOutcome]] = []
+        for i, data in enumerate(draws):
+            label = f"draw {i + 1}"
+
+            def done(outcome: SetOutcome, label: str = label) -> None:
+                entry = f"{label}: {outcome.name} {outcome.optimizer}"
+                if entry not in finished:
+                    finished.append(entry)
+                _write_state(state_path, identity, finished)
+
+            by_draw.append(
+                run_experiment(
+                    data,
+                    sets,
+                    searches,
+                    backend=args.backend,
+                    scheduler=args.scheduler,
+                    workers=args.workers,
+                    checkpoints=checkpoints / f"draw_{i + 1}",
+                    resume=args.resume,
+                    on_outcome=done,
+                )
+            )
+    except OutputFolderError as err:  # a checkpoint or the state: what was there is kept
+        fail(
+            PROG,
+            f"{err}; the finished sets and the last complete generation are kept in "
+            f"{checkpoints}: free space or fix the folder, then continue with --resume",
+        )
+    except (TunerError, SimError) as err:
+        fail(PROG, str(err))
+    except KeyboardInterrupt:
+        fail(
+            PROG,
+            f"interrupted; the finished sets and the last complete generation are kept in "
+            f"{checkpoints}: continue with --resume",
+            130,
+        )
+    several = len(searches) > 1
+    spreads = {s.optimizer: repeats_summary(by_draw, s.optimizer) for s in searches}
+    if len(draws) == 1:
+        table = _tables(by_draw[0], several)
+    else:
+        parts = [
+            f"## Draw {i + 1} (split seed {seed})\n\n{_tables(outcomes, several)}"
+            for i, (seed, outcomes) in enumerate(zip(split_seeds, by_draw, strict=True))
+        ]
+        seeds = [seed for seed in split_seeds if seed is not None]  # all drawn here
+        table = (
+            "\n\n".join(parts)
+            + "\n\n## Over the draws\n\n"
+            + "\n\n".join(repeats_markdown(spread, seeds) for spread in spreads.values())
+        )
+    first = spreads[searches[0].optimizer]
+    summary = first.as_json()
+    if several:
+        summary["by_optimizer"] = {name: spread.as_json() for name, spread in spreads.items()}
+    record = {
         "seed": args.seed,
-        "data": data.source,
+        "data": draws[0].source,
         "optimizers": list(args.optimizer),
         "settings": {s.optimizer: asdict(s) for s in searches},
         "backend": args.backend,
-        "train_sections": len(data.train),
-        "test_sections": len(data.test),
-        "sets": records,
+        "train_sections": len(draws[0].train),
+        "test_sections": len(draws[0].test),
+        "sets": _records(by_draw[0]),
+        "repeats": [
+            {
+                "draw": i + 1,
+                "split_seed": seed,
+                "train_sections": [s.name for s in data.train],
+                "test_sections": [s.name for s in data.test],
+                "mean_test_change": first.draw_mean_test_changes[i],
+                "sets": _records(outcomes),
+            }
+            for i, (seed, data, outcomes) in enumerate(
+                zip(split_seeds, draws, by_draw, strict=True)
+            )
+        ],
+        "summary": summary,
     }
-    (args.out / "experiment.json").write_text(json.dumps(summary, indent=2) + "\n")
+    try:
+        atomic_write_text(args.out / "experiment.md", "# Experiment\n\n" + table + "\n")
+        atomic_write_text(args.out / "experiment.json", json.dumps(record, indent=2) + "\n")
+    except OutputFolderError as err:
+        fail(
+            PROG,
+            f"experiment done but writing it failed: {err}; each file is the old one or "
+            "none, the tunings are kept: free space or fix the folder, then --resume "
+            "writes them",
+        )
     print(table)
     return 0
 

@@ -17,13 +17,14 @@ import numpy as np
 from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
-from lat_sim.output_files import OutputFolderError, folder_lock, probe_output
 from lat_sim.errors import SimError
+from lat_sim.output_files import OutputFolderError, folder_lock
 
 from lat_tuner.backends.base import check_backend_options, make_backend
 from lat_tuner.cli.arguments import (
     add_backend_arguments,
     add_search_arguments,
+    check_out_folder,
     dcfp_argument,
     search_settings,
 )
@@ -210,19 +211,6 @@ def validate(out: Path, report: dict[str, object], result: object, data: object)
         f"planner node {validation.node}: J = {validation.ros_cost:.6g}, offline "
         f"{validation.offline_cost:.6g} (relative difference {validation.relative_difference:.2g})"
     )
-
-
-def check_out_folder(parser: OneLineArgumentParser, out: Path) -> None:
-    """Before anything is evaluated: --out is a folder that can be written (or made): a
-    file written and removed there (a full disk, no permission, a path under /proc)."""
-    if out.exists() and not out.is_dir():
-        parser.error(f"--out {out} exists and is not a folder")
-    if out.is_symlink():
-        parser.error(f"--out {out} is a link: give the folder itself")
-    try:
-        probe_output(out)
-    except OutputFolderError as err:
-        parser.error(f"--out: {err}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
