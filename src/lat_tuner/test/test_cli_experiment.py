@@ -210,3 +210,182 @@ def test_the_default_optimizer_is_de_alone(
     ((args, _),) = spies["run_experiment"].calls
     assert [type(s) for s in args[2]] == [DESettings]
     assert "evaluations to 0.5 %" not in capsys.readouterr().out
+
+
+def _one_line_exit(capsys: pytest.CaptureFixture, argv: list[str]) -> tuple[int, str]:
+    with pytest.raises(SystemExit) as info:
+        experiment_cli.main(argv)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith("lat_tuner experiment: error: ")
+    return int(info.value.code), err
+
+
+def test_an_out_that_cannot_be_written_is_refused_before_tuning(
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    spies: dict[str, Spy],
+    full_disk: object,
+) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("kept")
+    code, err = _one_line_exit(capsys, _args(prepared, afile))
+    assert code == 2 and "exists and is not a folder" in err and afile.read_text() == "kept"
+    code, err = _one_line_exit(capsys, _args(prepared, Path("/proc/x")))
+    assert code == 2 and "cannot write to /proc/x" in err
+    (tmp_path / "full").mkdir()
+    full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]
+    code, err = _one_line_exit(capsys, _args(prepared, tmp_path / "full" / "o"))
+    assert code == 2 and "No space left on device" in err
+    assert not spies["load_tuning_data"].calls and not spies["run_experiment"].calls
+
+
+def test_a_second_experiment_into_one_out_is_refused(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, spies: dict[str, Spy]
+) -> None:
+    from lat_sim.output_files import folder_lock
+
+    out = tmp_path / "o"
+    with folder_lock(out, "lat_tuner experiment"):  # the first one, still tuning
+        code, err = _one_line_exit(capsys, _args(prepared, out))
+    assert code == 1 and "is being written by lat_tuner experiment (pid" in err
+    assert not spies["run_experiment"].calls and not out.exists()
+
+
+def test_an_earlier_experiment_is_kept_unless_resumed_and_resume_checks_it(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out)) == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert Path("checkpoints/draw_1/A_de.npz") in before
+    capsys.readouterr()
+    code, err = _one_line_exit(capsys, _args(prepared, out))
+    assert code == 1 and "holds an earlier experiment" in err and "--resume" in err
+    code, err = _one_line_exit(capsys, _args(prepared, out, seed="5", resume=""))
+    assert code == 1 and "holds another experiment (its settings, seed differ" in err
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before
+    code, err = _one_line_exit(capsys, _args(prepared, tmp_path / "new", resume=""))
+    assert code == 1 and "holds no experiment to continue" in err
+    # Resuming a finished experiment gives its results again, without a generation.
+    assert experiment_cli.main(_args(prepared, out, resume="")) == 0
+    again = json.loads((out / "experiment.json").read_text())
+    first = json.loads(before[Path("experiment.json")])
+    assert _costs(again) == _costs(first)
+
+
+def _costs(summary: dict) -> list[tuple]:
+    """What a resumed experiment must give bit for bit (times may differ)."""
+    return [
+        (
+            draw["draw"],
+            record["set"],
+            record["optimizer"],
+            record["test_cost_dcfp_planner"],
+            record["test_cost_tuned_planner"],
+            record["best_train_cost"],
+            tuple(record["tuned_cfp"].values()),
+            tuple(g["best_cost"] for g in record["history"]),
+        )
+        for draw in summary["repeats"]
+        for record in draw["sets"]
+    ]
+
+
+def test_a_full_disk_at_the_end_keeps_the_old_outputs_and_resume_writes_them(
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    monkeypatch: pytest.MonkeyPatch,
+    full_disk: object,
+) -> None:
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out)) == 0
+    old = {name: (out / name).read_bytes() for name in ("experiment.json", "experiment.md")}
+    real = experiment_cli.repeats_summary
+
+    def full_then(*args: object, **kwargs: object) -> object:
+        full_disk.fill(out)  # type: ignore[attr-defined]
+        return real(*args, **kwargs)  # type: ignore[operator]
+
+    monkeypatch.setattr(experiment_cli, "repeats_summary", full_then)
+    capsys.readouterr()
+    code, err = _one_line_exit(capsys, _args(prepared, out, resume="", popsize="2"))
+    assert code == 1  # other options: refused before anything is written
+    code, err = _one_line_exit(capsys, _args(prepared, out, resume=""))
+    assert code == 1 and "experiment.md: No space left on device" in err and "--resume" in err
+    assert {name: (out / name).read_bytes() for name in old} == old
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    full_disk.free()  # type: ignore[attr-defined]
+    monkeypatch.setattr(experiment_cli, "repeats_summary", real)
+    assert experiment_cli.main(_args(prepared, out, resume="")) == 0
+
+
+@pytest.fixture(scope="module")
+def many_short(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """20 short sections in one folder: enough for split seeds to draw different splits
+    (seeds 4 and 5 do, 5 and 6 find the same best split)."""
+    from lat_sim.closed_loop.section import save_section
+    from lat_sim.data.synthetic import random_sections
+
+    folder = tmp_path_factory.mktemp("many_short")
+    for section in random_sections(11, 20, duration_s=(3.0, 4.0)):
+        save_section(section, folder / f"{section.name}.npz")
+    return folder
+
+
+def test_repeats_draw_that_many_splits_and_summarise_their_spread(
+    many_short: Path, tmp_path: Path, capsys: pytest.CaptureFixture, spies: dict[str, Spy]
+) -> None:
+    import numpy as np
+
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(many_short, out, sets="A", repeats="3", seed="4")) == 0
+    captured = capsys.readouterr()
+    summary = json.loads((out / "experiment.json").read_text())
+    draws = summary["repeats"]
+    assert [d["split_seed"] for d in draws] == [4, 5, 6]
+    assert draws[0]["test_sections"] != draws[1]["test_sections"]  # the splits differ
+    assert draws[1]["test_sections"] == draws[2]["test_sections"]  # ... but not always:
+    assert summary["summary"]["distinct_splits"] == 2  # said, and warned about
+    assert "warning: draws 2 and 3 (split seeds 5 and 6) have the same test sections" in (
+        captured.err
+    )
+    for d in draws:  # every draw splits all the sections
+        assert len(d["train_sections"] + d["test_sections"]) == 20
+    means = [np.mean([r["relative_change"] for r in d["sets"]]) for d in draws]
+    s = summary["summary"]
+    assert s["draws"] == 3 and s["draw_mean_test_changes"] == pytest.approx(means, abs=0)
+    assert s["mean_test_change"] == pytest.approx(np.mean(means), rel=1e-12)
+    assert s["sd_test_change"] == pytest.approx(np.std(means, ddof=1), rel=1e-12)
+    assert s["sd_test_change"] > 0
+    assert s["improved_draws"] == sum(m < 0 for m in means)
+    changes_a = [d["sets"][0]["relative_change"] for d in draws]
+    assert s["sets"]["A"]["mean_test_change"] == pytest.approx(np.mean(changes_a), rel=1e-12)
+    assert summary["sets"] == draws[0]["sets"]
+    text = (out / "experiment.md").read_text()
+    assert "## Draw 3 (split seed 6)" in text and "Over 3 draws of the split (de)" in text
+    assert "| A |" in captured.out
+    assert len(spies["run_experiment"].calls) == 3
+
+
+def test_repeats_pool_a_given_split(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out, repeats="2")) == 0
+    draws = json.loads((out / "experiment.json").read_text())["repeats"]
+    for d in draws:  # train/ and test/ pooled: all six sections in every draw
+        assert sorted(d["train_sections"] + d["test_sections"]) == sorted(
+            f"synthetic_11_{i:03d}" for i in range(6)
+        )
+
+
+def test_one_draw_has_a_summary_without_a_spread(prepared: Path, tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out)) == 0
+    summary = json.loads((out / "experiment.json").read_text())
+    assert summary["repeats"][0]["split_seed"] is None  # the split given in --data
+    assert summary["summary"]["draws"] == 1 and summary["summary"]["sd_test_change"] is None

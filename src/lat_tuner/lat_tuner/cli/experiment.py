@@ -272,6 +272,26 @@ def _draws(args: argparse.Namespace) -> tuple[list[TuningData], list[int | None]
     return split_draws(sections, source, args.seed, args.repeats), list(seeds)
 
 
+def _distinct_splits(draws: Sequence[TuningData], split_seeds: Sequence[int | None]) -> int:
+    """How many draws differ in their test sections; a warning on stderr names each
+    draw that repeats an earlier one (the split search finds the same best split for
+    several seeds when the data has few sections: those draws add no spread)."""
+    seen: dict[tuple[str, ...], int] = {}
+    for i, data in enumerate(draws):
+        key = tuple(sorted(s.name for s in data.test))
+        if key in seen:
+            j = seen[key]
+            print(
+                f"{PROG}: warning: draws {j + 1} and {i + 1} (split seeds {split_seeds[j]} and "
+                f"{split_seeds[i]}) have the same test sections: with this few sections the "
+                "split search finds the same best split for several seeds",
+                file=sys.stderr,
+            )
+        else:
+            seen[key] = i
+    return len(seen)
+
+
 def _identity(
     args: argparse.Namespace,
     searches: Sequence[SearchSettings],
@@ -373,6 +393,7 @@ def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: l
         else:
             sets = [(name, paper_dcfp(name)) for name in names]
         identity = _identity(args, searches, sets, draws)
+        distinct = _distinct_splits(draws, split_seeds)
         if args.resume:
             finished = _resumed_state(state_path, identity)
         else:
@@ -432,7 +453,7 @@ def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: l
             + "\n\n".join(repeats_markdown(spread, seeds) for spread in spreads.values())
         )
     first = spreads[searches[0].optimizer]
-    summary = first.as_json()
+    summary = first.as_json() | {"distinct_splits": distinct}
     if several:
         summary["by_optimizer"] = {name: spread.as_json() for name, spread in spreads.items()}
     record = {
