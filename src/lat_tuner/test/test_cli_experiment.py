@@ -389,3 +389,65 @@ def test_one_draw_has_a_summary_without_a_spread(prepared: Path, tmp_path: Path)
     summary = json.loads((out / "experiment.json").read_text())
     assert summary["repeats"][0]["split_seed"] is None  # the split given in --data
     assert summary["summary"]["draws"] == 1 and summary["summary"]["sd_test_change"] is None
+
+
+@pytest.mark.slow
+def test_a_sigkilled_experiment_resumes_to_the_uninterrupted_costs_set_by_set(
+    prepared: Path, tmp_path: Path
+) -> None:
+    """Killed (SIGKILL) in the middle of the first set's tuning, after one finished set,
+    and after three of four; each time --resume; the costs equal the uninterrupted run's
+    bit for bit, set by set (times differ)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from ament_index_python.packages import get_package_prefix
+    from lat_tuner.search.checkpoint import read_checkpoint
+
+    executable = Path(get_package_prefix("lat_tuner")) / "lib" / "lat_tuner" / "experiment"
+
+    def command(out: Path, *extra: str) -> list[str]:
+        options = {"sets": "A,B", "seed": "3", "maxiter": "8", "popsize": "2", "repeats": "2"}
+        return [str(executable), *_args(prepared, out, **options), "--tol", "0", *extra]
+
+    full = subprocess.run(command(tmp_path / "full"), capture_output=True, text=True)
+    assert full.returncode == 0, full.stderr
+    cut = tmp_path / "cut"
+    state = cut / "experiment_state.json"
+    first = cut / "checkpoints" / "draw_1" / "A_de.npz"
+
+    def finished() -> int:
+        try:
+            return len(json.loads(state.read_text())["finished"])
+        except (OSError, ValueError):
+            return 0
+
+    def mid_first_set() -> bool:
+        try:
+            return finished() == 0 and read_checkpoint(first).generation >= 2
+        except Exception:  # not written yet
+            return False
+
+    moments = [mid_first_set, lambda: finished() >= 1, lambda: finished() >= 3]
+    for i, moment in enumerate(moments):
+        extra = ("--resume",) if i else ()
+        process = subprocess.Popen(
+            command(cut, *extra), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        )
+        deadline = time.monotonic() + 120
+        while process.poll() is None and time.monotonic() < deadline:
+            if moment():
+                os.kill(process.pid, signal.SIGKILL)
+                break
+            time.sleep(0.002)
+        assert process.wait(30) == -signal.SIGKILL, f"run {i + 1} ended before its kill"
+        assert not (cut / "experiment.json").exists()
+    assert finished() in (3, 4)  # the kill came after the third set (or the fourth)
+    resumed = subprocess.run(command(cut, "--resume"), capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    expected = json.loads((tmp_path / "full" / "experiment.json").read_text())
+    got = json.loads((cut / "experiment.json").read_text())
+    assert len(_costs(got)) == 4 and _costs(got) == _costs(expected)
+    assert got["summary"] == expected["summary"]
