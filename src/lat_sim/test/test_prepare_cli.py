@@ -1,6 +1,7 @@
 """``lat_sim prepare`` (lat_sim.cli.prepare): raw bags to prepared sections,
 optionally split into train/ and test/ with the KS statistics; a bad bag is one
-line and the good ones are still written; no silent overwrite; the output is written
+line and nothing is written (``--skip-bad``: the good ones are, the bad ones listed);
+no silent overwrite; the output is written
 whole or not at all, never through a link, by one prepare at a time."""
 
 import json
@@ -50,9 +51,8 @@ def test_split_writes_train_and_test_and_prints_ks(
     assert len(summary["split"]["ks"]) == 4
 
 
-def test_bad_bag_gives_one_line_and_keeps_the_good_ones(
-    bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture
-) -> None:
+def _short_bag(folder: Path) -> Path:
+    """A bag too short to give a section."""
     drive, _ = synthetic_drive(9, SyntheticDriveOptions(duration_s=20.0))
     odo = drive.odometry
     short = OdometryTrack(
@@ -63,13 +63,86 @@ def test_bad_bag_gives_one_line_and_keeps_the_good_ones(
         speed_mps=odo.speed_mps[:20],
         yaw_rate_radps=odo.yaw_rate_radps[:20],
     )
-    bad = write_raw_bag(tmp_path / "short", RawDrive(short, drive.lanes[:3], [], None))
+    return write_raw_bag(folder / "short", RawDrive(short, drive.lanes[:3], [], None))
+
+
+def _nan_odometry_bag(folder: Path) -> tuple[Path, str]:
+    """A bag with a NaN speed in one odometry message (the reader names it)."""
+    drive, _ = synthetic_drive(9, SyntheticDriveOptions(duration_s=20.0))
+    odo = drive.odometry
+    speed = odo.speed_mps.copy()
+    speed[50] = np.nan
+    nan = OdometryTrack(
+        stamp_ns=odo.stamp_ns,
+        x_m=odo.x_m,
+        y_m=odo.y_m,
+        yaw_rad=odo.yaw_rad,
+        speed_mps=speed,
+        yaw_rate_radps=odo.yaw_rate_radps,
+    )
+    from lat_sim.data import bag_writer
+
+    with pytest.MonkeyPatch.context() as patch:  # the writer refuses NaN: let it through
+        patch.setattr(bag_writer, "_check_drive", lambda *args: None)
+        path = write_raw_bag(folder / "nan_odom", RawDrive(nan, drive.lanes, [], None))
+    return path, f"{int(odo.stamp_ns[50]) / 1e9:.3f} s"
+
+
+def test_a_bad_bag_fails_the_batch_and_changes_nothing(
+    bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     out = tmp_path / "prepared"
-    status = prepare_cli.main([str(bags[0]), str(bad), "-o", str(out)])
-    err = capsys.readouterr().err
-    assert status == 1
-    assert err.count("\n") == 1 and "short: odometry spans" in err
+    assert prepare_cli.main([str(bags[0]), "-o", str(out)]) == 0
+    before = _tree(out)
+    capsys.readouterr()
+    bad, stamp = _nan_odometry_bag(tmp_path)
+    for extra in ([], ["--split"]):
+        with pytest.raises(SystemExit) as info:
+            prepare_cli.main([str(bags[1]), str(bad), "-o", str(out), "--overwrite", *extra])
+        err = capsys.readouterr().err
+        assert info.value.code == 1 and err.count("\n") == 1, err
+        assert f"bag {bad}: topic /vehicle/odom at " in err and stamp in err
+        assert "twist.twist.linear.x is nan" in err
+        assert "nothing written, the output is as it was (--skip-bad" in err
+        assert _tree(out) == before and _beside(out) == []
+    new = tmp_path / "new"
+    with pytest.raises(SystemExit):
+        prepare_cli.main([str(bags[1]), str(bad), "-o", str(new)])
+    assert not new.exists() and sorted(p.name for p in tmp_path.iterdir()) == [
+        "nan_odom",
+        "prepared",
+    ]
+
+
+def test_skip_bad_writes_the_rest_and_lists_the_skipped_with_reasons(
+    bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    short = _short_bag(tmp_path)
+    out = tmp_path / "prepared"
+    status = prepare_cli.main([str(bags[0]), str(short), "-o", str(out), "--skip-bad"])
+    captured = capsys.readouterr()
+    assert status == 0
+    assert captured.err.count("\n") == 1
+    assert f"warning: skipped bag {short}: " in captured.err and "odometry spans" in captured.err
     assert load_sections(out)  # the good bag's sections are written
+    (skipped,) = json.loads((out / "prepare.json").read_text())["skipped_bags"]
+    assert skipped["bag"] == str(short) and "odometry spans" in skipped["reason"]
+    assert "skipped 1 bags" in captured.out
+    with pytest.raises(SystemExit) as info:  # nothing usable: still an error
+        prepare_cli.main([str(short), "-o", str(tmp_path / "none"), "--skip-bad"])
+    assert info.value.code == 1 and "no bag gave a section" in capsys.readouterr().err
+
+
+def test_a_full_disk_is_one_line_before_any_bag(
+    bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture, full_disk: object
+) -> None:
+    full_disk.fill(tmp_path)  # type: ignore[attr-defined]
+    with pytest.raises(SystemExit) as info:
+        prepare_cli.main([str(bags[0]), "-o", str(tmp_path / "p"), "--split"])
+    err = capsys.readouterr().err
+    assert info.value.code == 1 and err.count("\n") == 1
+    assert f"cannot write to {tmp_path / 'p'}: No space left on device" in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_missing_bag_and_existing_output(

@@ -14,8 +14,15 @@ a link in it, and removes nothing it did not write. Bags that share a name get s
 named after their parent folders too (``va/drive``, ``vb/drive``: ``va_drive_000``,
 ``vb_drive_000``).
 
-Exit status: 0 every bag prepared; 1 some bag gave no section (the others are written,
-each failure one line) or nothing could be written; 2 a bad argument; 130 interrupted.
+A batch is all or nothing too: one bag that gives no section (unreadable, NaN in a
+field, too short, ...) ends the run with one line naming it, and the output is as it
+was. ``--skip-bad`` writes the other bags' sections instead and lists every skipped bag
+with its reason in ``prepare.json`` (``skipped_bags``: ``[{"bag", "reason"}]``) and on
+stderr (one ``warning: skipped bag ...`` line each).
+
+Exit status: 0 every bag prepared (or skipped with ``--skip-bad``); 1 a bag gave no
+section (nothing written; with ``--skip-bad``: every bag) or nothing could be written;
+2 a bad argument; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ from lat_sim.output_files import (
     OutputFolderError,
     atomic_write_text,
     folder_lock,
+    probe_output,
     staged_folder,
 )
 
@@ -79,6 +87,12 @@ def build_parser() -> OneLineArgumentParser:
         "--overwrite",
         action="store_true",
         help="replace the prepared output already in DIR (whole, once the new one is written)",
+    )
+    parser.add_argument(
+        "--skip-bad",
+        action="store_true",
+        help="a bag that gives no section is skipped (listed in prepare.json and on stderr) "
+        "instead of failing the run",
     )
     return parser
 
@@ -159,23 +173,21 @@ def _check_output(output: Path, target: Path, overwrite: bool) -> None:
         )
 
 
-def _error_line(text: str) -> str:
-    return f"{PROG}: error: {' '.join(text.split())}\n"
-
-
 def _prepare_bags(
     args: argparse.Namespace,
     topics: BagTopics,
     options: PrepareOptions,
     stems: list[str],
     staging: Path,
-) -> tuple[list[SectionDigest], list[dict[str, object]], int]:
+) -> tuple[list[SectionDigest], list[dict[str, object]], list[dict[str, object]]]:
     """Sections of every bag, each written to ``staging`` as soon as it is made (a long
-    drive's sections are never all held); a bag that fails is one line on stderr. If no
-    bag gives a section, the last failure is the (one-line) error that ends the run."""
+    drive's sections are never all held). A bag that fails ends the run (one line; the
+    staging goes, the output is as it was); with ``--skip-bad`` it is skipped (one
+    warning line) and listed in the skipped bags. If no bag gives a section, the last
+    failure is the (one-line) error that ends the run."""
     digests: list[SectionDigest] = []
     reports: list[dict[str, object]] = []
-    failures = 0
+    skipped: list[dict[str, object]] = []
 
     def write(section: PreparedSection) -> None:
         save_section(section, staging / f"{section.name}.npz")
@@ -192,10 +204,17 @@ def _prepare_bags(
                 on_section=write,
             )
         except SimError as err:
-            failures += 1
+            reason = " ".join(str(err).split())
+            if not args.skip_bad:
+                fail(
+                    PROG,
+                    f"{reason}; nothing written, the output is as it was (--skip-bad writes "
+                    "the other bags)",
+                )
             if i == len(args.bags) - 1 and not digests:
-                fail(PROG, f"{err}; no bag gave a section, nothing written")
-            sys.stderr.write(_error_line(str(err)))
+                fail(PROG, f"{reason}; no bag gave a section, nothing written")
+            sys.stderr.write(f"{PROG}: warning: skipped bag {bag}: {reason}\n")
+            skipped.append({"bag": str(bag), "reason": reason})
             continue
         for warning in prepared.warnings:
             sys.stderr.write(f"{PROG}: warning: {' '.join(warning.split())}\n")
@@ -208,7 +227,7 @@ def _prepare_bags(
                 "warnings": prepared.warnings,
             }
         )
-    return digests, reports, failures
+    return digests, reports, skipped
 
 
 def _group(staging: Path, groups: dict[str, list[SectionDigest]]) -> None:
@@ -238,14 +257,16 @@ def _run(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
     output = args.output
     try:
         target = _target(output)
+        probe_output(target)  # a full disk or no permission: one line before any bag
         with folder_lock(target, PROG):
             _check_output(output, target, args.overwrite)
             with staged_folder(target) as staging:
-                sections, reports, failures = _prepare_bags(
+                sections, reports, skipped = _prepare_bags(
                     args, topics, options, stems, staging.path
                 )
                 summary: dict[str, object] = {
                     "bags": reports,
+                    "skipped_bags": skipped,
                     "options": vars(args)
                     | {"bags": [str(b) for b in args.bags], "output": str(output)},
                 }
@@ -279,7 +300,9 @@ def _run(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
         print(f"{'state':<22} {'KS statistic':>12} {'p-value':>9}")
         for stat in split.statistics:
             print(f"{stat.state:<22} {stat.ks_statistic:>12.4f} {stat.p_value:>9.3g}")
-    return 1 if failures else 0
+    if skipped:
+        print(f"skipped {len(skipped)} bags (prepare.json: skipped_bags)")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
