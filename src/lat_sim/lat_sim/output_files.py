@@ -53,6 +53,7 @@ __all__ = [
     "atomic_write",
     "atomic_write_text",
     "cause",
+    "check_replaceable",
     "folder_lock",
     "lock_path",
     "probe_output",
@@ -210,6 +211,38 @@ def probe_output(path: str | Path, folder: bool = True) -> None:
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """:func:`atomic_write` of UTF-8 text."""
     return atomic_write(path, lambda stream: stream.write(text.encode("utf-8")))
+
+
+def check_replaceable(
+    output: Path, overwrite: bool, owned: Callable[[Path], bool], what: str
+) -> None:
+    """Refuse to replace ``output`` unless it is absent, an empty folder, or (with
+    ``overwrite``) a folder of which ``owned`` says every entry is one the command
+    writes (``what`` names them: "prepared sections", "a bag"). Call it under the lock.
+
+    Raises:
+        OutputFolderError: one line saying why and what to do.
+    """
+    if output.is_symlink():
+        raise OutputFolderError(f"{output} is a link: give the folder itself")
+    if not output.exists():
+        return
+    if not output.is_dir():
+        raise OutputFolderError(f"{output} exists and is not a folder")
+    entries = sorted(output.iterdir())
+    if not entries:
+        return
+    if not overwrite:
+        raise OutputFolderError(
+            f"{output} already holds {what} ({entries[0].name}); pass --overwrite to replace "
+            "it whole, or choose another output"
+        )
+    for entry in entries:
+        if entry.is_symlink() or not owned(entry):
+            raise OutputFolderError(
+                f"{output} holds {entry.name}, which is not part of {what}: --overwrite "
+                f"replaces only {what}; move {entry.name} away or choose another output"
+            )
 
 
 def lock_path(folder: Path) -> Path:

@@ -63,3 +63,70 @@ def test_missing_source_exits_1_naming_it(tmp_path: Path, capsys: pytest.Capture
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no.csv" in err
     assert not (tmp_path / "u").exists()
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_an_existing_bag_is_refused_unless_overwrite_and_replaced_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "bag"
+    base = ["synthetic", "-o", str(out), "--duration", "6"]
+    assert make_bag_cli.main([*base, "--seed", "1"]) == 0
+    before = _files(out)
+    with pytest.raises(SystemExit) as info:
+        make_bag_cli.main([*base, "--seed", "2"])
+    err = capsys.readouterr().err
+    assert info.value.code == 1 and err.count("\n") == 1
+    assert "already holds a bag (bag.mcap); pass --overwrite" in err
+    assert _files(out) == before
+    assert make_bag_cli.main([*base, "--seed", "2", "--overwrite"]) == 0
+    assert _files(out) != before and sorted(_files(out)) == sorted(before)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]  # nothing left beside
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(SystemExit):
+        make_bag_cli.main([*base, "--overwrite"])
+    assert "holds notes.txt, which is not part of a bag" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_an_interrupted_bag_leaves_the_old_one_and_a_killed_ones_leftovers_go(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "bag"
+    base = ["synthetic", "-o", str(out), "--duration", "6"]
+    assert make_bag_cli.main(base) == 0
+    before = _files(out)
+    real = make_bag_cli.write_raw_bag
+
+    def half_then_ctrl_c(path: Path, *args: object, **kwargs: object) -> Path:
+        real(path, *args, **kwargs)  # type: ignore[arg-type]
+        with open(next(path.glob("*.mcap")), "r+b") as stream:
+            stream.truncate(1000)  # what a kill leaves
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(make_bag_cli, "write_raw_bag", half_then_ctrl_c)
+    with pytest.raises(SystemExit) as info:
+        make_bag_cli.main([*base, "--seed", "3", "--overwrite"])
+    err = capsys.readouterr().err
+    assert info.value.code == 130 and err.count("\n") == 1 and "is as it was" in err
+    assert _files(out) == before and sorted(p.name for p in tmp_path.iterdir()) == ["bag"]
+    # A SIGKILLed writer's staging (its pid gone) is hidden, never read as the bag, and
+    # the next run removes it.
+    stale = tmp_path / ".bag.staging-999999999-x" / "bag"
+    stale.mkdir(parents=True)
+    (stale / "bag.mcap").write_bytes(b"\x89MCAP0\r\n")
+    monkeypatch.setattr(make_bag_cli, "write_raw_bag", real)
+    assert make_bag_cli.main([*base, "--seed", "3", "--overwrite"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]
+
+
+def test_duration_of_a_real_drive_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as info:
+        make_bag_cli.main(["comma", "-o", str(tmp_path / "c"), "--duration", "10"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and err.count("\n") == 1
+    assert "--duration is for synthetic drives: a comma bag is as long as its recording" in err
+    assert not (tmp_path / "c").exists()

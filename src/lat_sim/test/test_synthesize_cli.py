@@ -42,3 +42,47 @@ def test_bad_options_exit_2_with_one_line(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err
     assert not (tmp_path / "x").exists()
+
+
+def test_an_existing_output_is_refused_unless_overwrite_which_replaces_it_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "s"
+    base = ["-o", str(out), "--count", "2", "--max-duration", "7"]
+    assert synthesize.main([*base, "--u-bound", "2e-3"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as info:
+        synthesize.main([*base, "--count", "3"])
+    err = capsys.readouterr().err
+    assert info.value.code == 1 and err.count("\n") == 1 and "pass --overwrite" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert synthesize.main([*base, "--seed", "4", "--overwrite"]) == 0
+    after = load_sections(out)  # replaced whole: no bounded section of the old run is left
+    assert len(after) == 2 and all(s.u_max == np.inf for s in after)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]
+
+
+def test_a_full_disk_keeps_the_old_output(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "s"
+    assert synthesize.main(["-o", str(out), "--count", "2", "--max-duration", "7"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    written: list[Path] = []
+    real = synthesize.save_section
+
+    def full_on_the_second(section: object, path: Path) -> Path:
+        if written:
+            raise OSError(28, "No space left on device")
+        written.append(real(section, path))  # type: ignore[arg-type]
+        return written[-1]
+
+    monkeypatch.setattr(synthesize, "save_section", full_on_the_second)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as info:
+        synthesize.main(["-o", str(out), "--count", "3", "--overwrite"])
+    err = capsys.readouterr().err
+    assert info.value.code == 1 and err.count("\n") == 1 and "No space left on device" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]

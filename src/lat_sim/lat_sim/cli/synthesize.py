@@ -4,6 +4,11 @@ arcs and clothoids, noisy lane estimates) written as ``.npz``.
 Example::
 
     synthesize -o out/synthetic --seed 1 --count 8
+
+The folder is written whole or not at all (:mod:`lat_sim.output_files`: a staging
+folder beside it takes its place once every section is written), by one writer at a
+time; a folder that holds files already is refused unless ``--overwrite`` (which
+replaces a folder of ``.npz`` sections whole, never adds to it).
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import numpy as np
 from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
 from lat_sim.closed_loop.section import save_section
 from lat_sim.data.synthetic import random_sections
+from lat_sim.errors import SimError
+from lat_sim.output_files import check_replaceable, folder_lock, probe_output, staged_folder
 
 PROG = "lat_sim synthesize"
 
@@ -34,6 +41,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="U",
         help="symmetric kappa_ddot bound in 1/(m s^2) (default: none)",
     )
+    parser.add_argument(
+        "--overwrite", action="store_true", help="replace the sections already in DIR, whole"
+    )
     args = parser.parse_args(argv)
     if args.count < 1:
         parser.error(f"--count must be >= 1, got {args.count}")
@@ -41,19 +51,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--min-duration must be >= 0.2 s and <= --max-duration")
     if not args.u_bound > 0:
         parser.error(f"--u-bound must be > 0, got {args.u_bound}")
+    output = args.output
     try:
-        sections = random_sections(
-            args.seed,
-            args.count,
-            duration_s=(args.min_duration, args.max_duration),
-            u_bound=args.u_bound if np.isfinite(args.u_bound) else np.inf,
-        )
-        for section in sections:
-            path = save_section(section, args.output / f"{section.name}.npz")
-            print(path)
+        probe_output(output)
+        with folder_lock(output, PROG):
+            check_replaceable(output, args.overwrite, _is_section, "prepared sections")
+            sections = random_sections(
+                args.seed,
+                args.count,
+                duration_s=(args.min_duration, args.max_duration),
+                u_bound=args.u_bound if np.isfinite(args.u_bound) else np.inf,
+            )
+            with staged_folder(output) as staging:
+                for section in sections:
+                    save_section(section, staging.path / f"{section.name}.npz")
+                staging.commit()
+    except SimError as err:
+        fail(PROG, str(err))
     except OSError as err:
-        fail(PROG, f"cannot write to {args.output}: {err}")
+        fail(PROG, f"cannot write to {output}: {err.strerror or err}")
+    except KeyboardInterrupt:
+        fail(PROG, f"interrupted; {output} is as it was", 130)
+    for section in sections:
+        print(output / f"{section.name}.npz")
     return 0
+
+
+def _is_section(entry: Path) -> bool:
+    return entry.is_file() and entry.suffix == ".npz"
 
 
 if __name__ == "__main__":
