@@ -57,3 +57,37 @@ def test_drives_mix_rural_roads_and_carry_the_calibrated_errors() -> None:
         for d, e in zip(drives, exact, strict=True)
     ]
     np.testing.assert_allclose(differences, CALIBRATED_ODOMETRY_NOISE.yaw_rate_std_radps, rtol=0.1)
+
+
+@pytest.mark.parametrize("at", ["bags", "prepare"])
+def test_ctrl_c_keeps_nothing_names_make_dataset_and_a_killed_runs_leftovers_go(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch, at: str
+) -> None:
+    """Before: a killed run left bags, a staging folder and a lock, and the rerun was
+    refused ("already holds a dataset"); Ctrl-C in the preparation printed
+    ``lat_sim prepare: error: ...``."""
+    out = tmp_path / "dataset"
+    stale = tmp_path / ".dataset.staging-999999999-x" / "dataset" / "bags"  # a killed run's
+    stale.mkdir(parents=True)
+    (tmp_path / ".dataset.lock").write_text("lat_sim make_dataset (pid 999999999)\n")
+    real_bag, real_prepare = make_dataset.write_raw_bag, make_dataset.prepare_cli.prepare
+    written: list[Path] = []
+
+    def bag_then_ctrl_c(path: Path, drive: object) -> Path:
+        written.append(real_bag(path, drive))  # type: ignore[arg-type]
+        if at == "bags":
+            raise KeyboardInterrupt
+        return written[-1]
+
+    def prepare_ctrl_c(argv: list[str]) -> int:
+        real_prepare([*argv[:1], "-o", argv[argv.index("-o") + 1]])  # a section written
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(make_dataset, "write_raw_bag", bag_then_ctrl_c)
+    monkeypatch.setattr(make_dataset.prepare_cli, "prepare", prepare_ctrl_c)
+    with pytest.raises(SystemExit) as info:
+        make_dataset.main(["-o", str(out), "--seed", "6", "--duration", "20"])
+    err = capsys.readouterr().err
+    assert info.value.code == 130 and err.count("\n") == 1, err
+    assert err == f"lat_sim make_dataset: error: interrupted; nothing kept in {out}\n"
+    assert written and list(tmp_path.iterdir()) == []  # no bags, staging, lock or dataset

@@ -13,12 +13,17 @@ statistics and the preparation time.
 Example::
 
     make_dataset -o .cache/dataset --seed 2025
+
+The dataset folder (``bags/``, ``prepared/``, ``dataset.json``) is made whole or not
+at all: everything goes into a staging folder beside it (:mod:`lat_sim.output_files`)
+that takes its place at the end, under a lock. An interrupted, failed or killed run
+keeps nothing (a killed one's hidden staging is removed by the next run), and a
+folder that holds anything already is refused.
 """
 
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -39,6 +44,7 @@ from lat_sim.data.drives import (
 )
 from lat_sim.data.perception import PerceptionErrorModel
 from lat_sim.errors import SimError
+from lat_sim.output_files import atomic_write_text, folder_lock, probe_output, staged_folder
 
 PROG = "lat_sim make_dataset"
 PAPER_DURATION_S = 927.0
@@ -82,22 +88,38 @@ def _make(
     """Write the drives as bags and prepare them: (prepare's status, bags, seconds each)."""
     bags: list[Path] = []
     start = time.perf_counter()
-    try:
-        for drive in dataset_drives(seed, duration_s):
-            bags.append(write_raw_bag(bags_dir / f"drive_{len(bags):03d}", drive))
-    except SimError as err:
-        shutil.rmtree(bags_dir, ignore_errors=True)
-        fail(PROG, str(err))
+    for drive in dataset_drives(seed, duration_s):
+        bags.append(write_raw_bag(bags_dir / f"drive_{len(bags):03d}", drive))
     made = time.perf_counter() - start
     start = time.perf_counter()
-    try:
-        status = prepare_cli.main(
-            [*map(str, bags), "-o", str(prepared_dir), "--split", "--seed", str(seed)]
-        )
-    except SystemExit:  # prepare said why on stderr (e.g. interrupted); its output is as was
-        shutil.rmtree(bags_dir, ignore_errors=True)
-        raise
+    status = prepare_cli.prepare(
+        [*map(str, bags), "-o", str(prepared_dir), "--split", "--seed", str(seed)]
+    )
     return status, bags, made, time.perf_counter() - start
+
+
+def _statistics(prepared_dir: Path, drives: int, made: float, prepared: float) -> dict:
+    sections = load_sections([prepared_dir / "train", prepared_dir / "test"])
+    durations = np.array([(s.steps - 1) * s.ts for s in sections])
+    speed = np.concatenate([s.v_sim for s in sections]) * 3.6
+    kappa = np.concatenate([s.ref_true[:, 1] for s in sections])
+    return {
+        "drives": drives,
+        "sections": len(sections),
+        "duration_s": float(durations.sum()),
+        "section_duration_s": [float(durations.min()), float(durations.max())],
+        "speed_kmh": [float(speed.min()), float(speed.max())],
+        "curvature_1pm": [float(kappa.min()), float(kappa.max())],
+        "bag_generation_s": made,
+        "preparation_s": prepared,
+    }
+
+
+def _relocate(prepare_json: Path, staging: Path, output: Path) -> None:
+    """prepare.json names the bags and the output where they were made (the staging
+    folder): name them where they will be."""
+    text = prepare_json.read_text().replace(json.dumps(str(staging))[1:-1], str(output))
+    atomic_write_text(prepare_json, text)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -114,44 +136,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.duration > 0.0:
         parser.error(f"--duration must be > 0 s, got {args.duration}")
-    bags_dir, prepared_dir = args.output / "bags", args.output / "prepared"
+    output: Path = args.output
     try:
-        if bags_dir.exists() or prepared_dir.exists():
-            fail(PROG, f"{args.output} already holds a dataset; remove it first")
+        probe_output(output)
+        with folder_lock(output, PROG):
+            if output.is_dir() and any(output.iterdir()):
+                fail(PROG, f"{output} already holds a dataset; remove it first")
+            with staged_folder(output) as staging:
+                status, bags, made, prepared = _make(
+                    args.seed, args.duration, staging.path / "bags", staging.path / "prepared"
+                )
+                if status != 0:
+                    return status
+                stats = _statistics(staging.path / "prepared", len(bags), made, prepared)
+                _relocate(staging.path / "prepared" / "prepare.json", staging.path, output)
+                atomic_write_text(staging.path / "dataset.json", json.dumps(stats, indent=2) + "\n")
+                staging.commit()
+    except SimError as err:
+        fail(PROG, f"{err}; nothing kept in {output}")
     except OSError as err:
-        fail(PROG, f"cannot use {args.output}: {err.strerror or err}")
-    try:
-        status, bags, made, prepared = _make(args.seed, args.duration, bags_dir, prepared_dir)
+        fail(PROG, f"cannot write to {output}: {err.strerror or err}; nothing kept")
     except KeyboardInterrupt:
-        # A dataset is made whole or not at all: the bags of an interrupted run go.
-        shutil.rmtree(bags_dir, ignore_errors=True)
-        fail(PROG, f"interrupted; nothing kept in {args.output}", 130)
-    if status != 0:
-        shutil.rmtree(bags_dir, ignore_errors=True)
-        return status
-    sections = load_sections([prepared_dir / "train", prepared_dir / "test"])
-    durations = np.array([(s.steps - 1) * s.ts for s in sections])
-    speed = np.concatenate([s.v_sim for s in sections]) * 3.6
-    kappa = np.concatenate([s.ref_true[:, 1] for s in sections])
-    stats = {
-        "drives": len(bags),
-        "sections": len(sections),
-        "duration_s": float(durations.sum()),
-        "section_duration_s": [float(durations.min()), float(durations.max())],
-        "speed_kmh": [float(speed.min()), float(speed.max())],
-        "curvature_1pm": [float(kappa.min()), float(kappa.max())],
-        "bag_generation_s": made,
-        "preparation_s": prepared,
-    }
-    (args.output / "dataset.json").write_text(json.dumps(stats, indent=2) + "\n")
+        fail(PROG, f"interrupted; nothing kept in {output}", 130)
+    low, high = stats["section_duration_s"]
     print(
         f"{stats['drives']} drives, {stats['sections']} sections, "
-        f"{stats['duration_s']:.1f} s of sections ({durations.min():.1f}-{durations.max():.1f} s)"
+        f"{stats['duration_s']:.1f} s of sections ({low:.1f}-{high:.1f} s)"
     )
-    print(
-        f"speed {speed.min():.1f}-{speed.max():.1f} km/h, "
-        f"curvature {kappa.min():.5f}..{kappa.max():.5f} 1/m"
-    )
+    speed, kappa = stats["speed_kmh"], stats["curvature_1pm"]
+    print(f"speed {speed[0]:.1f}-{speed[1]:.1f} km/h, curvature {kappa[0]:.5f}..{kappa[1]:.5f} 1/m")
     print(f"bags made in {made:.1f} s, prepared in {prepared:.1f} s")
     return 0
 

@@ -305,6 +305,13 @@ def _run(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
+def prepare(argv: Sequence[str]) -> int:
+    """What ``main`` does, but a Ctrl-C is left to the caller (``make_dataset`` names
+    itself in the line)."""
+    parser = build_parser()
+    return _run(parser, parser.parse_args(argv))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
