@@ -1,7 +1,9 @@
 """The life of the node behind a ROS command (``lat_sim replay``, ``sim``, ``play``).
 
 One place for what both do around their work: a fresh rclpy context with the
-command's ROS arguments, the node, its recording written on success, and every
+command's ROS arguments, the node, its recording written on success (whole or not at
+all: into a staging folder beside ``--record`` that takes its place once complete,
+under a lock; ``--record`` is probed by a write before the node starts), and every
 way out as one line on stderr (the project's errors exit 1, Ctrl-C exits 130),
 with the node destroyed and the context shut down whatever happens.
 """
@@ -15,6 +17,7 @@ from typing import Any
 
 from lat_sim.cli.arguments import fail
 from lat_sim.errors import SimError
+from lat_sim.output_files import folder_lock, probe_output, staged_folder
 
 
 @contextmanager
@@ -29,12 +32,16 @@ def ros_session(
 
     context = None
     try:
+        if record is not None:
+            probe_output(record)  # a full disk or no permission: said before the replay
         context = sim_node.init_context(ros_argv)
         node = make_node(context)
         try:
             yield node
             if node.recorder is not None and record is not None:
-                node.recorder.write(record)
+                with folder_lock(record, prog), staged_folder(record, make=False) as staging:
+                    node.recorder.write(staging.path)
+                    staging.commit()
         finally:
             node.destroy_node()
     except SimError as err:
