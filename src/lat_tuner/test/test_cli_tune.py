@@ -535,9 +535,41 @@ def test_a_sigkilled_tuning_resumes_to_the_uninterrupted_result(
     assert got["costs"]["train"]["tuned_planner"] == expected["costs"]["train"]["tuned_planner"]
 
 
-def test_validate_ros_reaches_the_validation_and_the_report(
-    prepared: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, quick_outputs: None
+@pytest.fixture
+def with_geometry(tmp_path: Path, comma_section: object) -> Path:
+    """Four pieces of the comma sample bag's first section (geometry kept), as a
+    prepared folder: three to train on, one to test."""
+    section = comma_section
+    rows = section.steps // 4  # type: ignore[attr-defined]
+    for i in range(4):
+        piece = section.rows(i * rows, (i + 1) * rows).renamed(f"comma_{i}")  # type: ignore[attr-defined]
+        save_section(piece, tmp_path / "geo" / ("test" if i == 3 else "train") / f"comma_{i}.npz")
+    return tmp_path / "geo"
+
+
+def test_validate_ros_without_geometry_is_refused_before_tuning(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, backend_calls: Calls
 ) -> None:
+    argv = [*_args(prepared, tmp_path / "v"), "--validate-ros"]
+    code, err = _one_line_exit(capsys, lambda: tune_cli.main(argv))
+    assert code == 1 and "--validate-ros replays through a planner node" in err
+    assert "section synthetic_11_004 has none; nothing was tuned" in err
+    assert not any(backend_calls.values()) and not (tmp_path / "v" / "checkpoint.npz").exists()
+
+
+def test_a_dcfp_whose_planner_j_is_not_finite_is_refused_before_tuning(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, backend_calls: Calls
+) -> None:
+    argv = _args(prepared, tmp_path / "o", dcfp="1e308,1,1,1,1")
+    code, err = _one_line_exit(capsys, lambda: tune_cli.main(argv))
+    assert code == 1 and "--dcfp 1e308,1,1,1,1: the DCFP planner's J on the training" in err
+    assert "nothing was tuned" in err and not any(backend_calls.values())
+
+
+def test_validate_ros_reaches_the_validation_and_the_report(
+    with_geometry: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, quick_outputs: None
+) -> None:
+    prepared = with_geometry
     import lat_tuner.validation as validation
 
     calls: list[tuple] = []

@@ -213,6 +213,37 @@ def validate(out: Path, report: dict[str, object], result: object, data: object)
     )
 
 
+def check_before_tuning(
+    args: argparse.Namespace, data: TuningData, dcfp: DesiredCostFunctionParameters
+) -> None:
+    """What would fail only after the search, refused before it: a DCFP whose own
+    planner's J on the training data is not finite (weights that overflow: the report
+    could not be written), and ``--validate-ros`` on sections without the geometry a
+    planner node needs."""
+    from lat_sim.closed_loop.evaluators import evaluate
+
+    if args.validate_ros:
+        sections = data.test or data.train
+        bare = next((s.name for s in sections if s.geometry is None), None)
+        if bare is not None:
+            raise TunerError(
+                f"--validate-ros replays through a planner node, which needs the sections' "
+                f"geometry (bags, or folders prepared by this version): section {bare} has "
+                "none; nothing was tuned"
+            )
+    try:
+        planner = dcfp.as_planner_parameters(decay=1.0)
+        cost = evaluate(data.train, planner, dcfp, "fast").total_cost
+        problem = None if np.isfinite(cost) else f"J = {cost}"
+    except SimError as err:  # the evaluators refuse a J that is not finite
+        problem = str(err)
+    if problem is not None:
+        raise TunerError(
+            f"--dcfp {args.dcfp}: the DCFP planner's J on the training data is not finite "
+            f"({problem}): weights this large overflow, scale them down; nothing was tuned"
+        )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -251,6 +282,7 @@ def run(
         )
     try:
         data = load_tuning_data(args.data, args.test_fraction, args.seed)
+        check_before_tuning(args, data, dcfp)
         if args.resume:  # before a backend (a cluster, planner nodes) is started
             check_checkpoint(checkpoint, data.train, dcfp, settings, args.backend)
         backend = make_backend(
