@@ -174,3 +174,65 @@ def test_writer_needs_lane_models(tmp_path: Path) -> None:
         BagError, match="at least one odometry row and one lane model, got 60 and 0"
     ):
         write_raw_bag(tmp_path / "bag", (make_drive().odometry, []))
+
+
+def _chunk_data_span(file: Path) -> tuple[int, int]:
+    """Where the (only) chunk's compressed records lie in an MCAP file: (start, end)."""
+    import struct
+
+    data = file.read_bytes()
+    at = 8
+    while True:
+        opcode, length = struct.unpack_from("<BQ", data, at)
+        if opcode == 0x06:
+            body = at + 9
+            name_length = struct.unpack_from("<I", data, body + 28)[0]
+            start = body + 32 + name_length + 8
+            return start, body + length
+        at += 9 + length
+
+
+@pytest.mark.parametrize("compress", [False, True])
+def test_chunks_carry_crcs_and_a_flipped_bit_is_one_line(tmp_path: Path, compress: bool) -> None:
+    """Before, chunk CRCs were 0: 3 of 5 single-bit flips in a chunk read silently."""
+    from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    drive, _ = synthetic_drive(1, SyntheticDriveOptions(duration_s=8.0))
+    bag = write_raw_bag(tmp_path / "bag", drive, compress=compress)
+    (file,) = bag.glob("*.mcap")
+    with file.open("rb") as stream:
+        chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert chunks and all(c.uncompressed_crc != 0 for c in chunks)
+    good = file.read_bytes()
+    start, end = _chunk_data_span(file)
+    for position in np.linspace(start, end - 1, 5).astype(int):
+        damaged = bytearray(good)
+        damaged[position] ^= 0x10
+        file.write_bytes(bytes(damaged))
+        with pytest.raises(BagError) as info:
+            read_raw_bag(bag)
+        message = str(info.value)
+        assert "\n" not in message and str(bag) in message
+        if not compress:
+            assert f"bag {bag} is damaged: a chunk's CRC does not match its data" in message
+    file.write_bytes(good)
+    assert len(read_raw_bag(bag).lanes) == len(drive.lanes)
+
+
+def test_a_bag_without_chunk_crcs_still_reads(tmp_path: Path) -> None:
+    import struct
+
+    from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
+
+    drive, _ = synthetic_drive(1, SyntheticDriveOptions(duration_s=8.0))
+    bag = write_raw_bag(tmp_path / "bag", drive, compress=True)
+    (file,) = bag.glob("*.mcap")
+    data = bytearray(file.read_bytes())
+    start, _ = _chunk_data_span(file)
+    name_length = len("zstd")
+    crc_at = start - 8 - name_length - 4 - 4
+    struct.pack_into("<I", data, crc_at, 0)  # as rosbags (and the old sample bags) write it
+    file.write_bytes(bytes(data))
+    assert len(read_raw_bag(bag).lanes) == len(drive.lanes)

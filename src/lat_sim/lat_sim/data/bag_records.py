@@ -163,8 +163,14 @@ def _read_with_rosbags(target: Path, records: TopicRecords, label: str) -> Excep
     except BagError:  # a sink's: a message it cannot take, not a storage that stopped
         raise
     except Exception as err:
-        records.truncated = True
         where = "before the first message" if last_ns is None else f"after {at(last_ns)}"
+        if "checksum mismatch" in str(err):  # rosbags' ReaderError of a chunk's CRC
+            damaged = label if target.is_dir() else f"{label}: {target.name}"
+            raise BagError(
+                f"{damaged} is damaged: a chunk's CRC does not match its data (the chunk "
+                f"{where}); nothing of it is used"
+            ) from err
+        records.truncated = True
         records.warnings.append(f"{label}: reading {target.name} stopped {where}: {err}")
     finally:
         with suppress(Exception):

@@ -4,20 +4,31 @@
 (:mod:`lat_sim.data.bag_checks`) first, so every bag it writes reads back, then writes it
 with ``rosbags`` through the explicit ROS 2 Jazzy typestore: MCAP (optionally with
 zstd-compressed chunks, rosbags' own storage-side compression) or SQLite 3. The output is
-a function of the drive alone, byte for byte. Every problem leaves as
+a function of the drive alone, byte for byte. rosbags writes MCAP chunks without their
+CRC (0: "not computed"); :func:`write_chunk_crcs` fills each chunk's CRC-32 of its
+uncompressed records in afterwards (the MCAP specification's ``uncompressed_crc``), so
+that a reader detects a damaged chunk instead of decoding changed values. Every problem
+leaves as
 :class:`~lat_sim.errors.BagError` naming the bag, and the topic and bag time where that
 applies.
 """
 
 from __future__ import annotations
 
+import io
 import shutil
+import struct
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from lat_planner.stamps_and_frames import split_ns, yaw_quaternion
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Chunk
+from mcap.stream_reader import get_chunk_data_stream
 from rosbags.rosbag2 import (
     CompressionFormat,
     CompressionMode,
@@ -45,7 +56,7 @@ from lat_sim.data.bag_types import (
 )
 from lat_sim.errors import BagError
 
-__all__ = ["STORAGES", "write_raw_bag"]
+__all__ = ["STORAGES", "write_chunk_crcs", "write_raw_bag"]
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 # The rosbag2 metadata version that ROS 2 Jazzy writes.
@@ -119,6 +130,8 @@ def write_raw_bag(
                     msg, msgtype = _lane_message(lanes[index]), LANE_MODEL_MSGTYPE
                 data = store.serialize_cdr(msg, msgtype, little_endian=True)
                 writer.write(connections[kind], stamp, data)
+        for file in sorted(path.glob("*.mcap")):
+            write_chunk_crcs(file)
     except Exception as err:  # rosbags, serialiser or file system: all end the same way
         # The path did not exist before, so whatever is there now was made by this call.
         shutil.rmtree(path, ignore_errors=True)
@@ -127,6 +140,37 @@ def write_raw_bag(
         shutil.rmtree(path, ignore_errors=True)
         raise
     return path
+
+
+_MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length of the record's body
+# A chunk's body: message start and end time, uncompressed size (u64 each), then the CRC.
+_CHUNK_CRC_AT = 24
+
+
+def write_chunk_crcs(file: Path) -> int:
+    """Fill in the CRC-32 of every chunk of an MCAP file whose CRC is 0 (rosbags' writer
+    leaves it so), in place; the rest of the file is unchanged byte for byte. Returns
+    how many chunks got one."""
+    data = bytearray(file.read_bytes())
+    if not data.startswith(_MAGIC):
+        raise BagError(f"{file} is not an MCAP file")
+    at, filled = len(_MAGIC), 0
+    while at + _RECORD_HEAD.size <= len(data):
+        opcode, length = _RECORD_HEAD.unpack_from(data, at)
+        body = at + _RECORD_HEAD.size
+        if opcode == Opcode.CHUNK:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(bytes(data[body : body + length]))))
+            if chunk.uncompressed_crc == 0:
+                records, _ = get_chunk_data_stream(chunk)
+                crc = zlib.crc32(records.read(chunk.uncompressed_size))
+                struct.pack_into("<I", data, body + _CHUNK_CRC_AT, crc)
+                filled += 1
+        if opcode == Opcode.FOOTER:
+            break
+        at = body + length
+    file.write_bytes(data)
+    return filled
 
 
 def _split_parts(
