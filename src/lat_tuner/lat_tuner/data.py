@@ -9,6 +9,7 @@ from typing import NamedTuple
 
 from lat_sim.closed_loop.section import PreparedSection, check_one_planner, load_sections
 from lat_sim.data.bag_reader import read_raw_bag
+from lat_sim.data.bag_types import RawDrive
 from lat_sim.data.prepare import PrepareOptions, prepare_drive, section_names
 from lat_sim.data.split import PAPER_TEST_FRACTION, split_sections
 from lat_sim.errors import SimError
@@ -21,6 +22,46 @@ class TuningData(NamedTuple):
     test: list[PreparedSection]
     source: str
     split: str  # "given" (train/ and test/ folders) or "made" (split here)
+    # What the user must hear about the data, {"kind", "message"} each (report.json
+    # ``warnings``): ``salvaged_bag``, a bag read only in part, with the time lost.
+    warnings: tuple[dict[str, str], ...] = ()
+
+
+def salvage_warning(drive: RawDrive) -> dict[str, str] | None:
+    """A ``salvaged_bag`` warning for a bag read only in part (truncated), with the time
+    lost where the bag's metadata.yaml says how long it was; None for a whole bag."""
+    if not drive.truncated:
+        return None
+    stamps = drive.odometry.stamp_ns
+    read_s = (int(stamps[-1]) - int(stamps[0])) / 1e9 if len(stamps) else 0.0
+    recorded_s = _recorded_duration_s(drive.source)
+    if recorded_s is not None and recorded_s > read_s:
+        lost = (
+            f"read {read_s:.1f} s of its {recorded_s:.1f} s: {recorded_s - read_s:.1f} s "
+            f"({100 * (recorded_s - read_s) / recorded_s:.0f} %) lost"
+        )
+    else:
+        lost = (
+            f"read its first {read_s:.1f} s; the rest is lost (how long it was is not "
+            "recorded: no metadata.yaml)"
+        )
+    return {
+        "kind": "salvaged_bag",
+        "message": f"bag {drive.source} is truncated (salvaged): {lost}",
+    }
+
+
+def _recorded_duration_s(bag: Path | None) -> float | None:
+    """The duration rosbag2's metadata.yaml gives for ``bag`` (None without one)."""
+    import yaml
+
+    if bag is None or not (bag / "metadata.yaml").is_file():
+        return None
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())
+        return int(info["rosbag2_bagfile_information"]["duration"]["nanoseconds"]) / 1e9
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return None
 
 
 def _is_bag(path: Path) -> bool:
@@ -96,18 +137,22 @@ def load_tuning_data(
         sections = load_sections(prepared) if prepared else []
         # Names as `lat_sim prepare` gives them: same-named bags (va/drive, vb/drive)
         # are told apart by their folders, so none replaces another's sections.
+        warnings: list[dict[str, str]] = []
         for bag, stem in zip(bags, section_names(bags), strict=True):
-            sections.extend(
-                prepare_drive(read_raw_bag(bag), stem, options or PrepareOptions()).sections
-            )
+            drive = read_raw_bag(bag)
+            salvaged = salvage_warning(drive)
+            if salvaged is not None:
+                warnings.append(salvaged)
+            sections.extend(prepare_drive(drive, stem, options or PrepareOptions()).sections)
         check_one_planner(sections)  # one tuned parameter file serves them all
         fraction = PAPER_TEST_FRACTION if test_fraction is None else test_fraction
+        source = ", ".join(map(str, paths))
         if fraction == 0.0:  # no test set: a single section can be tuned too
-            return TuningData(sections, [], ", ".join(map(str, paths)), "none (no test set)")
+            return TuningData(sections, [], source, "none (no test set)", tuple(warnings))
         split = split_sections(sections, fraction, seed)
     except SimError as err:
         raise TunerError(str(err)) from err
-    return TuningData(split.train, split.test, ", ".join(map(str, paths)), "made")
+    return TuningData(split.train, split.test, source, "made", tuple(warnings))
 
 
 def raw_bags(paths: Sequence[str | Path]) -> list[Path]:

@@ -86,7 +86,11 @@ def generate_dcfps(
 
 
 def split_draws(
-    sections: Sequence[PreparedSection], source: str, seed: int, repeats: int
+    sections: Sequence[PreparedSection],
+    source: str,
+    seed: int,
+    repeats: int,
+    warnings: Sequence[dict[str, str]] = (),
 ) -> list[TuningData]:
     """``repeats`` train/test splits of the same sections by whole sections (the
     paper's test share), split seeds ``seed .. seed + repeats - 1``: the draws of
@@ -99,7 +103,9 @@ def split_draws(
             split = split_sections(sections, PAPER_TEST_FRACTION, seed + r)
         except SimError as err:
             raise TunerError(str(err)) from err
-        draws.append(TuningData(split.train, split.test, source, f"made (seed {seed + r})"))
+        draws.append(
+            TuningData(split.train, split.test, source, f"made (seed {seed + r})", tuple(warnings))
+        )
     return draws
 
 

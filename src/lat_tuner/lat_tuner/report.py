@@ -115,6 +115,8 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
         "tuned_cfp_normalized": asdict(result.tuned_cfp),
         "initial_cfp": asdict(result.initial_cfp),
         "costs": costs,
+        # {"kind", "message"} each; the data's own (a salvaged bag, lat_tuner.data).
+        "warnings": [dict(w) for w in data.warnings],
         "optimizer": {
             "name": result.settings.optimizer,
             "method": METHODS[result.settings.optimizer],

@@ -747,3 +747,22 @@ def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_last_one_is_kept(
     assert code == 1 and "checkpoint.npz: No space left on device" in err and "--resume" in err
     assert read_checkpoint(out / "checkpoint.npz").generation == 1
     assert sorted(p.name for p in out.iterdir()) == ["checkpoint.npz"]
+
+
+def test_a_salvaged_bag_is_warned_about_and_in_the_report(
+    tmp_path: Path, capsys: pytest.CaptureFixture, quick_outputs: None
+) -> None:
+    from lat_sim.data.bag_writer import write_raw_bag
+    from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
+
+    drive, _ = synthetic_drive(3, SyntheticDriveOptions(duration_s=30.0))
+    bag = write_raw_bag(tmp_path / "cut", drive)
+    (file,) = bag.glob("*.mcap")
+    with file.open("r+b") as stream:
+        stream.truncate(int(file.stat().st_size * 0.6))
+    out = tmp_path / "o"
+    assert tune_cli.main(_args(bag, out, test_fraction="0")) == 0
+    err = capsys.readouterr().err
+    assert f"lat_tuner tune: warning: bag {bag} is truncated (salvaged): read " in err
+    ((warning),) = _report(out)["warnings"]
+    assert warning["kind"] == "salvaged_bag" and "lost" in warning["message"]

@@ -140,3 +140,43 @@ def test_a_folder_with_only_train_says_what_is_missing(prepared: Path) -> None:
     shutil.rmtree(prepared / "test")
     with pytest.raises(TunerError, match=r"holds train/ but no test/: give a folder with both"):
         load_tuning_data([prepared])
+
+
+def _truncated_bag(folder: Path, keep_metadata: bool) -> Path:
+    """A 40 s bag cut at 60 % of its file, as a killed writer or a cut copy leaves it."""
+    from lat_sim.data.bag_writer import write_raw_bag
+    from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
+
+    drive, _ = synthetic_drive(3, SyntheticDriveOptions(duration_s=40.0))
+    bag = write_raw_bag(folder / ("cut" if keep_metadata else "killed"), drive)
+    (file,) = bag.glob("*.mcap")
+    with file.open("r+b") as stream:
+        stream.truncate(int(file.stat().st_size * 0.6))
+    if not keep_metadata:
+        (bag / "metadata.yaml").unlink()
+    return bag
+
+
+@pytest.mark.parametrize("keep_metadata", [True, False])
+def test_a_salvaged_bag_is_a_warning_with_the_time_lost(
+    tmp_path: Path, keep_metadata: bool
+) -> None:
+    bag = _truncated_bag(tmp_path, keep_metadata)
+    data = load_tuning_data([bag], test_fraction=0.0)
+    assert data.train  # what was read is used ...
+    ((warning),) = data.warnings  # ... and said
+    assert warning["kind"] == "salvaged_bag"
+    assert f"bag {bag} is truncated (salvaged): " in warning["message"]
+    if keep_metadata:
+        read, whole, lost = (
+            float(x)
+            for x in re.findall(
+                r"read ([\d.]+) s of its ([\d.]+) s: ([\d.]+) s", warning["message"]
+            )[0]
+        )
+        assert whole == pytest.approx(40.0, abs=0.1) and lost == pytest.approx(whole - read)
+        assert 10.0 < lost < 30.0
+    else:
+        assert "how long it was is not recorded: no metadata.yaml" in warning["message"]
+    whole = load_tuning_data([BAGS / "synthetic_highway"], test_fraction=0.0)
+    assert whole.warnings == ()

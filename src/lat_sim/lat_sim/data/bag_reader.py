@@ -74,7 +74,9 @@ def read_raw_bag(path: str | Path, topics: BagTopics = DEFAULT_TOPICS) -> RawDri
     read_into(path, records)
     _check_topic(label, records, topics.odometry, ODOMETRY_MSGTYPE)
     _check_topic(label, records, topics.lane_model, LANE_MODEL_MSGTYPE)
-    return RawDrive(odometry.track(), lanes.lanes(), list(records.warnings), path)
+    return RawDrive(
+        odometry.track(), lanes.lanes(), list(records.warnings), path, records.truncated
+    )
 
 
 def _check_topic(label: str, records: TopicRecords, topic: str, msgtype: str) -> None:

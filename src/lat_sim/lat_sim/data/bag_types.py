@@ -211,12 +211,14 @@ class RawDrive:
             reader gives them).
         warnings: what the reader had to give up on (e.g. a truncated file), one line each.
         source: path of the bag read, None for a drive built in memory.
+        truncated: the bag was read only in part (a file cut short: salvaged).
     """
 
     odometry: OdometryTrack
     lanes: Sequence[LaneModel] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     source: Path | None = None
+    truncated: bool = False
 
 
 @dataclass(frozen=True)

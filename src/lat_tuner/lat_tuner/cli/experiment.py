@@ -263,13 +263,14 @@ def _draws(args: argparse.Namespace) -> tuple[list[TuningData], list[int | None]
         return [data], [None if data.split == "given" else args.seed]
     paths = [Path(p) for p in args.data]
     if len(paths) == 1 and (paths[0] / "train").is_dir():
-        given = load_tuning_data(paths, seed=args.seed)
-        sections, source = [*given.train, *given.test], given.source
+        pooled = load_tuning_data(paths, seed=args.seed)
+        sections = [*pooled.train, *pooled.test]
     else:
         pooled = load_tuning_data(paths, test_fraction=0.0)
-        sections, source = pooled.train, pooled.source
+        sections = pooled.train
     seeds = list(range(args.seed, args.seed + args.repeats))
-    return split_draws(sections, source, args.seed, args.repeats), list(seeds)
+    draws = split_draws(sections, pooled.source, args.seed, args.repeats, pooled.warnings)
+    return draws, list(seeds)
 
 
 def _distinct_splits(draws: Sequence[TuningData], split_seeds: Sequence[int | None]) -> int:
@@ -388,6 +389,8 @@ def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: l
         )
     try:
         draws, split_seeds = _draws(args)
+        for warning in draws[0].warnings:  # also in experiment.json "warnings"
+            print(f"{PROG}: warning: {warning['message']}", file=sys.stderr)
         if args.generate:
             sets = generate_dcfps(draws[0].train, args.generate, args.seed)
         else:
@@ -464,6 +467,7 @@ def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: l
         "backend": args.backend,
         "train_sections": len(draws[0].train),
         "test_sections": len(draws[0].test),
+        "warnings": [dict(w) for w in draws[0].warnings],
         "sets": _records(by_draw[0]),
         "repeats": [
             {

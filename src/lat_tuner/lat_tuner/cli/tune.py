@@ -282,6 +282,8 @@ def run(
         )
     try:
         data = load_tuning_data(args.data, args.test_fraction, args.seed)
+        for warning in data.warnings:  # also in report.json "warnings"
+            print(f"{PROG}: warning: {warning['message']}", file=sys.stderr)
         check_before_tuning(args, data, dcfp)
         if args.resume:  # before a backend (a cluster, planner nodes) is started
             check_checkpoint(checkpoint, data.train, dcfp, settings, args.backend)
