@@ -7,6 +7,7 @@ import os
 import re
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -17,6 +18,7 @@ from lat_sim.output_files import (
     atomic_write_text,
     folder_lock,
     lock_path,
+    probe_output,
     staged_folder,
 )
 
@@ -125,3 +127,76 @@ def test_a_new_target_gets_the_umask_permissions_and_stale_staging_goes(tmp_path
     mask = os.umask(0)
     os.umask(mask)
     assert (tmp_path / "out").stat().st_mode & 0o777 == 0o777 & ~mask
+
+
+def test_a_killed_writers_temporary_goes_with_the_next_write_a_live_ones_stays(
+    tmp_path: Path,
+) -> None:
+    dead = tmp_path / ".a.json.tmp-999999999-x.tmp"  # its process is gone
+    live = tmp_path / f".a.json.tmp-{os.getppid()}-y.tmp"  # a writer still running
+    other = tmp_path / ".b.json.tmp-999999999-z.tmp"  # another file's
+    for path in (dead, live, other):
+        path.write_text("half")
+    atomic_write_text(tmp_path / "a.json", "whole")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["a.json", live.name, other.name])
+
+
+def test_probe_output_says_in_one_line_why_an_output_cannot_be_written(
+    tmp_path: Path, full_disk: object
+) -> None:
+    probe_output(tmp_path / "new" / "deeper")  # writable: nothing made, nothing left
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "afile").write_text("")
+    with pytest.raises(OutputFolderError, match=r"afile: it exists and is not a folder$"):
+        probe_output(tmp_path / "afile")
+    with pytest.raises(OutputFolderError, match=r"afile/x: .*afile is not a folder$"):
+        probe_output(tmp_path / "afile" / "x")
+    with pytest.raises(OutputFolderError, match="cannot write to /proc/x: "):
+        probe_output(Path("/proc/x"))
+    (tmp_path / "full").mkdir()
+    full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]
+    with pytest.raises(OutputFolderError, match=r"full/out: No space left on device$"):
+        probe_output(tmp_path / "full" / "out")
+    assert list((tmp_path / "full").iterdir()) == []
+
+
+def test_a_staged_folder_the_writer_makes_itself(tmp_path: Path) -> None:
+    target = tmp_path / "bag"
+    with staged_folder(target, make=False) as staging:
+        assert not staging.path.exists() and staging.path.name == "bag"
+        with pytest.raises(OutputFolderError, match="nothing was written"):
+            staging.commit()
+        staging.path.mkdir()
+        (staging.path / "bag.mcap").write_text("data")
+        staging.commit()
+    assert (target / "bag.mcap").read_text() == "data"
+    assert [p.name for p in tmp_path.iterdir()] == ["bag"]
+
+
+@pytest.fixture
+def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
+    """A real 1 MiB tmpfs (where this process may mount one: root), else skipped."""
+    mount = tmp_path / "tmpfs"
+    mount.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)], capture_output=True
+    )
+    if done.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (the injected ENOSPC tests cover it)")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=False)
+
+
+def test_a_real_full_disk_leaves_the_old_file(small_tmpfs: Path) -> None:
+    path = atomic_write_text(small_tmpfs / "report.json", "old")
+    with pytest.raises(OutputFolderError, match=r"report\.json: No space left on device$"):
+        atomic_write(path, lambda stream: stream.write(b"x" * 2 * 2**20))
+    assert path.read_text() == "old" and [p.name for p in small_tmpfs.iterdir()] == [path.name]
+    staged = small_tmpfs / "out"
+    with pytest.raises(OutputFolderError, match="No space left on device"):
+        with staged_folder(staged) as staging:
+            atomic_write_text(staging.path / "a.npz", "y" * 2 * 2**20)
+            staging.commit()
+    assert not staged.exists() and [p.name for p in small_tmpfs.iterdir()] == [path.name]
