@@ -4,6 +4,7 @@ the JSON of ``lat_sim evaluate`` with the offline cost (DESIGN section 5,
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -94,3 +95,28 @@ def test_bad_rate_is_rejected_before_ros_starts(capsys: pytest.CaptureFixture) -
     assert capsys.readouterr().err == (
         "lat_sim replay: error: argument --rate: must be > 0, got '0' (see --help)\n"
     )
+
+
+@pytest.mark.parametrize(
+    ("change", "what"),
+    [
+        (lambda s: s.with_horizon(20), "horizon N (30 and 20)"),
+        (lambda s: dataclasses.replace(s, ts=0.05, t=s.t / 2), "sample time Ts (0.1 and 0.05)"),
+        (lambda s: dataclasses.replace(s, u_min=-0.5), "bound u_min (-inf and -0.5)"),
+    ],
+)
+def test_sections_one_planner_cannot_run_are_refused_before_ros_starts(
+    tmp_path: Path, capsys: pytest.CaptureFixture, change: object, what: str
+) -> None:
+    from lat_sim.cli import replay
+    from lat_sim.closed_loop.section import save_section
+    from lat_sim.data.synthetic import random_sections
+
+    a, b = random_sections(2, 2, duration_s=(6.0, 7.0))
+    save_section(a, tmp_path / f"{a.name}.npz")
+    save_section(change(b), tmp_path / f"{b.name}.npz")  # type: ignore[operator]
+    with pytest.raises(SystemExit) as info:
+        replay.main([str(tmp_path), "--dcfp", SET_A])
+    err = capsys.readouterr().err
+    assert info.value.code == 1 and err.count("\n") == 1
+    assert f"sections {a.name} and {b.name} differ in their {what}" in err
