@@ -194,7 +194,8 @@ def probe_output(path: str | Path, folder: bool = True) -> None:
     except OutputFolderError:
         raise
     except OSError as err:
-        raise OutputFolderError(f"cannot write to {path}: {_where(err, path)}") from err
+        where = "" if above == path else f" (in {above})"
+        raise OutputFolderError(f"cannot write to {path}: {cause(err)}{where}") from err
     try:
         try:
             os.write(fd, b"lat-tuning: can this folder be written?\n")
@@ -461,6 +462,11 @@ def staged_folder(target: str | Path, make: bool = True) -> Iterator[StagedFolde
         raise OutputFolderError(f"cannot write to {target}: {cause(err)}") from err
     try:
         yield StagedFolder(path, target)
+    except OutputFolderError as err:  # name the output, not its staging name
+        shown = str(err).replace(str(path), str(target))
+        if shown == str(err):
+            raise
+        raise OutputFolderError(shown) from err
     finally:
         # Not committed: what was written; committed: the old folder, swapped out.
         shutil.rmtree(staging, ignore_errors=True)

@@ -145,6 +145,27 @@ def test_a_full_disk_is_one_line_before_any_bag(
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_disk_full_while_writing_names_the_output_and_is_never_a_skipped_bag(
+    bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture, full_disk: object
+) -> None:
+    out = tmp_path / "p"
+    real = prepare_cli.save_section
+
+    def fill_then_save(section: object, path: Path) -> Path:
+        full_disk.fill(tmp_path)  # type: ignore[attr-defined]
+        return real(section, path)  # type: ignore[arg-type]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(prepare_cli, "save_section", fill_then_save)
+        with pytest.raises(SystemExit) as info:
+            prepare_cli.main([str(bags[0]), str(bags[1]), "-o", str(out), "--skip-bad"])
+    err = capsys.readouterr().err
+    assert info.value.code == 1 and err.count("\n") == 1, err
+    assert f"cannot write {out}/drive0_000.npz: No space left on device" in err
+    assert "skipped" not in err and "staging" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_missing_bag_and_existing_output(
     bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:

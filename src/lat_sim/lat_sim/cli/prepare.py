@@ -203,6 +203,8 @@ def _prepare_bags(
                 lane_topic=topics.lane_model,
                 on_section=write,
             )
+        except OutputFolderError:  # a write failed: not the bag's fault, never skipped
+            raise
         except SimError as err:
             reason = " ".join(str(err).split())
             if not args.skip_bad:
