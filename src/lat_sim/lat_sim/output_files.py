@@ -120,7 +120,7 @@ def glob_escape(text: str) -> str:
     return "".join(f"[{c}]" if c in "*?[" else c for c in text)
 
 
-def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> Path:
     """Write a file whole or not at all: ``write(stream)`` fills a temporary file beside
     ``path``, which is synced and renamed over ``path``. A link at ``path`` is replaced
     by the file, not followed; on any error (an interrupt too) the temporary file is

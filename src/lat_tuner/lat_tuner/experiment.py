@@ -210,10 +210,6 @@ class RepeatsSummary(NamedTuple):
         }
 
 
-def _sample_sd(values: Sequence[float]) -> float | None:
-    return float(np.std(values, ddof=1)) if len(values) > 1 else None
-
-
 def repeats_summary(draws: Sequence[Sequence[SetOutcome]], optimizer: str) -> RepeatsSummary:
     """Each draw's mean relative test change over its sets (of ``optimizer``), their
     mean and sample standard deviation, the draws that improved, and per set the mean,
