@@ -451,3 +451,24 @@ def test_a_sigkilled_experiment_resumes_to_the_uninterrupted_costs_set_by_set(
     got = json.loads((cut / "experiment.json").read_text())
     assert len(_costs(got)) == 4 and _costs(got) == _costs(expected)
     assert got["summary"] == expected["summary"]
+
+
+def test_a_salvaged_bag_is_warned_about_and_in_experiment_json(
+    many_short: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from lat_sim.data.bag_writer import write_raw_bag
+    from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
+
+    drive, _ = synthetic_drive(3, SyntheticDriveOptions(duration_s=30.0))
+    bag = write_raw_bag(tmp_path / "cut", drive)
+    (file,) = bag.glob("*.mcap")
+    with file.open("r+b") as stream:
+        stream.truncate(int(file.stat().st_size * 0.6))
+    out = tmp_path / "o"
+    argv = _args(many_short, out)
+    argv.insert(argv.index("--data") + 2, str(bag))  # --data FOLDER BAG
+    assert experiment_cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert f"lat_tuner experiment: warning: bag {bag} is truncated (salvaged): read " in err
+    ((warning),) = json.loads((out / "experiment.json").read_text())["warnings"]
+    assert warning["kind"] == "salvaged_bag" and "lost" in warning["message"]
