@@ -244,17 +244,20 @@ def _points(value: float | None) -> str:
     return "n/a (one draw)" if value is None else f"{100 * value:.2f} points"
 
 
-def repeats_markdown(summary: RepeatsSummary, split_seeds: Sequence[int]) -> str:
-    """The tables of a :class:`RepeatsSummary`: one row per draw, one per set."""
+def repeats_markdown(summary: RepeatsSummary, draw_labels: Sequence[str]) -> str:
+    """The tables of a :class:`RepeatsSummary`: one row per draw (``draw_labels`` say
+    which seeds made it), one per set."""
     lines = [
         f"Over {summary.draws} draws of the split ({summary.optimizer}):",
         "",
-        "| draw | split seed | mean test change |",
+        "| draw | seeds | mean test change |",
         "|---|---|---|",
     ]
     lines += [
-        f"| {i + 1} | {seed} | {_percent(m)} |"
-        for i, (seed, m) in enumerate(zip(split_seeds, summary.draw_mean_test_changes, strict=True))
+        f"| {i + 1} | {label} | {_percent(m)} |"
+        for i, (label, m) in enumerate(
+            zip(draw_labels, summary.draw_mean_test_changes, strict=True)
+        )
     ]
     lines += [
         "",

@@ -350,7 +350,7 @@ def test_repeats_draw_that_many_splits_and_summarise_their_spread(
     assert draws[0]["test_sections"] != draws[1]["test_sections"]  # the splits differ
     assert draws[1]["test_sections"] == draws[2]["test_sections"]  # ... but not always:
     assert summary["summary"]["distinct_splits"] == 2  # said, and warned about
-    assert "warning: draws 2 and 3 (split seeds 5 and 6) have the same test sections" in (
+    assert "warning: draws 2 and 3 (split seed 5 and split seed 6) have the same test sections" in (
         captured.err
     )
     for d in draws:  # every draw splits all the sections
@@ -472,3 +472,40 @@ def test_a_salvaged_bag_is_warned_about_and_in_experiment_json(
     assert f"lat_tuner experiment: warning: bag {bag} is truncated (salvaged): read " in err
     ((warning),) = json.loads((out / "experiment.json").read_text())["warnings"]
     assert warning["kind"] == "salvaged_bag" and "lost" in warning["message"]
+
+
+@pytest.mark.slow
+def test_datasets_make_each_dataset_and_split_it_with_every_split_seed(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from lat_sim.cli.make_dataset import dataset_drives
+
+    out = tmp_path / "o"
+    argv = _args(Path("unused"), out, repeats="2", dataset_seed="7", dataset_duration="25")
+    argv[argv.index("--data") : argv.index("--data") + 2] = ["--datasets", "2"]
+    assert experiment_cli.main(argv) == 0
+    summary = json.loads((out / "experiment.json").read_text())
+    draws = summary["repeats"]
+    assert [(d["dataset_seed"], d["split_seed"]) for d in draws] == [(7, 0), (7, 1), (8, 0), (8, 1)]
+    assert draws[0]["data"] == "make_dataset --seed 7 --duration 25"
+    for d in draws:  # each dataset's own drives, every section in each of its draws
+        drives = len(dataset_drives(d["dataset_seed"], 25.0))
+        names = d["train_sections"] + d["test_sections"]
+        assert {n[: len("drive_000")] for n in names} == {f"drive_{i:03d}" for i in range(drives)}
+    assert summary["summary"]["draws"] == 4
+    assert "## Draw 3 (dataset seed 8, split seed 0)" in (out / "experiment.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"datasets": "2"}, "give the data: --data DIR_OR_BAG ... or --datasets K"),
+        ({"dataset_seed": "3"}, "--dataset-seed and --dataset-duration are for --datasets"),
+        ({"datasets": "0"}, "argument --datasets: must be an integer >= 1, got 0"),
+    ],
+)
+def test_datasets_options_are_checked(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, options: dict, message: str
+) -> None:
+    code, err = _one_line_exit(capsys, _args(prepared, tmp_path / "o", **options))
+    assert code == 2 and message in err

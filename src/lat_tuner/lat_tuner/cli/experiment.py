@@ -11,7 +11,10 @@ finished: a killed or interrupted experiment continues with ``--resume`` to the
 uninterrupted run's costs, bit for bit. ``--repeats K`` runs the protocol over K
 draws of the split (split seeds seed .. seed+K-1, the paper's test share; a folder
 split into train/ and test/ is pooled and split again) and adds the spread of the
-result over the draws (``repeats`` and ``summary`` in experiment.json).
+result over the draws (``repeats`` and ``summary`` in experiment.json). ``--datasets K``
+(instead of ``--data``) makes the data too: K datasets of ``make_dataset`` seeds
+S..S+K-1 (``--dataset-seed S``, default 2025; ``--dataset-duration``, default the
+paper's 927 s), prepared in memory, each split with every split seed: K x repeats draws.
 
 Example::
 
@@ -30,10 +33,18 @@ import sys
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import NamedTuple
 
 from lat_planner.planner_parameters import PARAMETER_SPECS
 from lat_planner.weights import DesiredCostFunctionParameters
-from lat_sim.cli.arguments import OneLineArgumentParser, fail, positive_int
+from lat_sim.cli.arguments import (
+    OneLineArgumentParser,
+    fail,
+    finite_float,
+    positive_int,
+    seed_argument,
+)
+from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.data.prepare import PrepareOptions
 from lat_sim.errors import SimError
 from lat_sim.output_files import OutputFolderError, atomic_write_text, folder_lock
@@ -65,6 +76,8 @@ from lat_tuner.search.problem import scaled_like
 from lat_tuner.search.settings import SearchSettings
 
 PROG = "lat_tuner experiment"
+DATASET_SEED = 2025  # make_dataset's default seed
+PAPER_DURATION_S = 927.0  # make_dataset's default: the paper's seconds of sections
 STATE_FILE = "experiment_state.json"
 CHECKPOINTS = "checkpoints"
 
@@ -195,7 +208,7 @@ def _study(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", required=True, nargs="+", type=Path, metavar="DIR_OR_BAG")
+    parser.add_argument("--data", nargs="+", type=Path, metavar="DIR_OR_BAG")
     parser.add_argument("--sets", help="paper sets: A-J (default), A,C,F or all")
     parser.add_argument(
         "--generate",
@@ -211,6 +224,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="K",
         help="run the protocol over K draws of the train/test split, split seeds "
         "seed..seed+K-1 (default 1: the one split, as given or drawn with --seed)",
+    )
+    parser.add_argument(
+        "--datasets",
+        type=positive_int,
+        metavar="K",
+        help="instead of --data: K datasets made as make_dataset makes them, seeds "
+        "S..S+K-1 (--dataset-seed), each split with every split seed of --repeats",
+    )
+    parser.add_argument(
+        "--dataset-seed",
+        type=seed_argument,
+        default=DATASET_SEED,
+        metavar="S",
+        help=f"--datasets: the first make_dataset seed (default {DATASET_SEED})",
+    )
+    parser.add_argument(
+        "--dataset-duration",
+        type=finite_float,
+        default=PAPER_DURATION_S,
+        metavar="S",
+        help="--datasets: section seconds per dataset (default 927, the paper's)",
     )
     parser.add_argument(
         "--resume",
@@ -233,8 +267,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
     study_asked = args.horizons is not None or args.sample_times is not None
-    if study_asked and (args.repeats != 1 or args.resume):
-        parser.error("--repeats and --resume are for the protocol, not the horizon study")
+    if study_asked and (args.repeats != 1 or args.resume or args.datasets is not None):
+        parser.error(
+            "--repeats, --datasets and --resume are for the protocol, not the horizon study"
+        )
+    if (args.data is None) == (args.datasets is None):
+        parser.error("give the data: --data DIR_OR_BAG ... or --datasets K (one of them)")
+    if args.datasets is None and (
+        args.dataset_seed != DATASET_SEED or args.dataset_duration != PAPER_DURATION_S
+    ):
+        parser.error("--dataset-seed and --dataset-duration are for --datasets")
+    if not args.dataset_duration > 0.0:
+        parser.error(f"--dataset-duration must be > 0 s, got {args.dataset_duration}")
     if not study_asked:
         try:
             searches = [search_settings(args, name) for name in args.optimizer]
@@ -256,11 +300,47 @@ def main(argv: Sequence[str] | None = None) -> int:
         fail(PROG, str(err))
 
 
-def _draws(args: argparse.Namespace) -> tuple[list[TuningData], list[int | None]]:
-    """The data of each draw and its split seed (None: the split given in --data)."""
+class Draw(NamedTuple):
+    """One draw of the protocol's data: its train/test split and the seeds that made it
+    (None: the split given in --data; the data of --data)."""
+
+    data: TuningData
+    split_seed: int | None
+    dataset_seed: int | None
+
+    @property
+    def label(self) -> str:
+        seeds = [] if self.dataset_seed is None else [f"dataset seed {self.dataset_seed}"]
+        seeds.append("given split" if self.split_seed is None else f"split seed {self.split_seed}")
+        return ", ".join(seeds)
+
+
+def _dataset_sections(seed: int, duration_s: float) -> list[PreparedSection]:
+    """The sections ``make_dataset --seed SEED --duration D`` prepares, made in memory
+    (the same drives and names: drive_000_000, ...)."""
+    from lat_sim.cli.make_dataset import dataset_drives
+    from lat_sim.data.prepare import prepare_drive
+
+    sections: list[PreparedSection] = []
+    for i, drive in enumerate(dataset_drives(seed, duration_s)):
+        sections += prepare_drive(drive, f"drive_{i:03d}", PrepareOptions()).sections
+    return sections
+
+
+def _draws(args: argparse.Namespace) -> list[Draw]:
+    """The data of each draw, and its seeds."""
+    seeds = list(range(args.seed, args.seed + args.repeats))
+    if args.datasets is not None:
+        draws = []
+        for dataset_seed in range(args.dataset_seed, args.dataset_seed + args.datasets):
+            source = f"make_dataset --seed {dataset_seed} --duration {args.dataset_duration:g}"
+            sections = _dataset_sections(dataset_seed, args.dataset_duration)
+            split = split_draws(sections, source, args.seed, args.repeats)
+            draws += [Draw(d, s, dataset_seed) for d, s in zip(split, seeds, strict=True)]
+        return draws
     if args.repeats == 1:
         data = load_tuning_data(args.data, seed=args.seed)
-        return [data], [None if data.split == "given" else args.seed]
+        return [Draw(data, None if data.split == "given" else args.seed, None)]
     paths = [Path(p) for p in args.data]
     if len(paths) == 1 and (paths[0] / "train").is_dir():
         pooled = load_tuning_data(paths, seed=args.seed)
@@ -268,23 +348,22 @@ def _draws(args: argparse.Namespace) -> tuple[list[TuningData], list[int | None]
     else:
         pooled = load_tuning_data(paths, test_fraction=0.0)
         sections = pooled.train
-    seeds = list(range(args.seed, args.seed + args.repeats))
-    draws = split_draws(sections, pooled.source, args.seed, args.repeats, pooled.warnings)
-    return draws, list(seeds)
+    split = split_draws(sections, pooled.source, args.seed, args.repeats, pooled.warnings)
+    return [Draw(d, s, None) for d, s in zip(split, seeds, strict=True)]
 
 
-def _distinct_splits(draws: Sequence[TuningData], split_seeds: Sequence[int | None]) -> int:
+def _distinct_splits(draws: Sequence[Draw]) -> int:
     """How many draws differ in their test sections; a warning on stderr names each
     draw that repeats an earlier one (the split search finds the same best split for
     several seeds when the data has few sections: those draws add no spread)."""
-    seen: dict[tuple[str, ...], int] = {}
-    for i, data in enumerate(draws):
-        key = tuple(sorted(s.name for s in data.test))
+    seen: dict[tuple[object, ...], int] = {}
+    for i, draw in enumerate(draws):
+        key = (draw.dataset_seed, *sorted(s.name for s in draw.data.test))
         if key in seen:
             j = seen[key]
             print(
-                f"{PROG}: warning: draws {j + 1} and {i + 1} (split seeds {split_seeds[j]} and "
-                f"{split_seeds[i]}) have the same test sections: with this few sections the "
+                f"{PROG}: warning: draws {j + 1} and {i + 1} ({draws[j].label} and "
+                f"{draw.label}) have the same test sections: with this few sections the "
                 "split search finds the same best split for several seeds",
                 file=sys.stderr,
             )
@@ -297,20 +376,22 @@ def _identity(
     args: argparse.Namespace,
     searches: Sequence[SearchSettings],
     sets: Sequence[tuple[str, DesiredCostFunctionParameters]],
-    draws: Sequence[TuningData],
+    draws: Sequence[Draw],
 ) -> dict[str, object]:
     """What a resumed experiment must share with the one it continues."""
     from lat_tuner.data import fingerprint
 
     return normalized(
         {
-            "data": [str(p) for p in args.data],
+            "data": [str(p) for p in args.data]
+            if args.data is not None
+            else ["make_dataset", args.dataset_seed, args.datasets, args.dataset_duration],
             "sets": [[name, asdict(dcfp)] for name, dcfp in sets],
             "settings": [asdict(s) for s in searches],
             "backend": args.backend,
             "seed": args.seed,
             "repeats": args.repeats,
-            "draws": [[fingerprint(d.train), fingerprint(d.test)] for d in draws],
+            "draws": [[fingerprint(d.data.train), fingerprint(d.data.test)] for d in draws],
         }
     )
 
@@ -388,22 +469,22 @@ def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: l
             "continue it with --resume, or choose another --out",
         )
     try:
-        draws, split_seeds = _draws(args)
-        for warning in draws[0].warnings:  # also in experiment.json "warnings"
+        draws = _draws(args)
+        for warning in draws[0].data.warnings:  # also in experiment.json "warnings"
             print(f"{PROG}: warning: {warning['message']}", file=sys.stderr)
         if args.generate:
-            sets = generate_dcfps(draws[0].train, args.generate, args.seed)
+            sets = generate_dcfps(draws[0].data.train, args.generate, args.seed)
         else:
             sets = [(name, paper_dcfp(name)) for name in names]
         identity = _identity(args, searches, sets, draws)
-        distinct = _distinct_splits(draws, split_seeds)
+        distinct = _distinct_splits(draws)
         if args.resume:
             finished = _resumed_state(state_path, identity)
         else:
             finished = []
             _write_state(state_path, identity, finished)
         by_draw: list[list[SetOutcome]] = []
-        for i, data in enumerate(draws):
+        for i, draw in enumerate(draws):
             label = f"draw {i + 1}"
 
             def done(outcome: SetOutcome, label: str = label) -> None:
@@ -414,7 +495,7 @@ def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: l
 
             by_draw.append(
                 run_experiment(
-                    data,
+                    draw.data,
                     sets,
                     searches,
                     backend=args.backend,
@@ -446,14 +527,14 @@ def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: l
         table = _tables(by_draw[0], several)
     else:
         parts = [
-            f"## Draw {i + 1} (split seed {seed})\n\n{_tables(outcomes, several)}"
-            for i, (seed, outcomes) in enumerate(zip(split_seeds, by_draw, strict=True))
+            f"## Draw {i + 1} ({draw.label})\n\n{_tables(outcomes, several)}"
+            for i, (draw, outcomes) in enumerate(zip(draws, by_draw, strict=True))
         ]
-        seeds = [seed for seed in split_seeds if seed is not None]  # all drawn here
+        labels = [draw.label for draw in draws]
         table = (
             "\n\n".join(parts)
             + "\n\n## Over the draws\n\n"
-            + "\n\n".join(repeats_markdown(spread, seeds) for spread in spreads.values())
+            + "\n\n".join(repeats_markdown(spread, labels) for spread in spreads.values())
         )
     first = spreads[searches[0].optimizer]
     summary = first.as_json() | {"distinct_splits": distinct}
@@ -461,26 +542,26 @@ def _protocol(args: argparse.Namespace, searches: list[SearchSettings], names: l
         summary["by_optimizer"] = {name: spread.as_json() for name, spread in spreads.items()}
     record = {
         "seed": args.seed,
-        "data": draws[0].source,
+        "data": draws[0].data.source,
         "optimizers": list(args.optimizer),
         "settings": {s.optimizer: asdict(s) for s in searches},
         "backend": args.backend,
-        "train_sections": len(draws[0].train),
-        "test_sections": len(draws[0].test),
-        "warnings": [dict(w) for w in draws[0].warnings],
+        "train_sections": len(draws[0].data.train),
+        "test_sections": len(draws[0].data.test),
+        "warnings": [dict(w) for w in draws[0].data.warnings],
         "sets": _records(by_draw[0]),
         "repeats": [
             {
                 "draw": i + 1,
-                "split_seed": seed,
-                "train_sections": [s.name for s in data.train],
-                "test_sections": [s.name for s in data.test],
+                "split_seed": draw.split_seed,
+                "dataset_seed": draw.dataset_seed,
+                "data": draw.data.source,
+                "train_sections": [s.name for s in draw.data.train],
+                "test_sections": [s.name for s in draw.data.test],
                 "mean_test_change": first.draw_mean_test_changes[i],
                 "sets": _records(outcomes),
             }
-            for i, (seed, data, outcomes) in enumerate(
-                zip(split_seeds, draws, by_draw, strict=True)
-            )
+            for i, (draw, outcomes) in enumerate(zip(draws, by_draw, strict=True))
         ],
         "summary": summary,
     }
