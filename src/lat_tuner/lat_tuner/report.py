@@ -46,6 +46,7 @@ from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
 from lat_sim.data.split import duration_s
+from lat_sim.output_files import atomic_write, atomic_write_text
 
 from lat_tuner.change_interval import paired_change_interval, relative_change
 from lat_tuner.data import TuningData, fingerprint
@@ -98,9 +99,10 @@ def write_params_file(
         horizon_steps=first.horizon_steps,
         sample_time=first.ts,
     )
-    path.write_text(
+    atomic_write_text(
+        path,
         "# Tuned by lat_tuner tune; weights scaled like the DCFP.\n"
-        + parameters_yaml(parameters, PLANNER_NODE)
+        + parameters_yaml(parameters, PLANNER_NODE),
     )
 
 
@@ -201,7 +203,12 @@ def summarize(result: TuneResult, data: TuningData, evaluator: str = "fast") -> 
         "initial_cfp": asdict(result.initial_cfp),
         "costs": costs,
         "test_change": relative_test_change(evaluations.get("test"), result.settings.seed),
-        "warnings": [w.as_json() for w in report_warnings(warning_facts(data))],
+        # {"kind", "message"} each: the data's own (a salvaged bag, lat_tuner.data), then
+        # the report's checks (lat_tuner.report_warnings).
+        "warnings": [
+            *(dict(w) for w in data.warnings),
+            *(w.as_json() for w in report_warnings(warning_facts(data))),
+        ],
         "optimizer": {
             "name": result.settings.optimizer,
             "method": optimizer_of(result.settings).settings_type.method,
@@ -511,7 +518,7 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
     ]
     for plot in report.get("plots", []):
         text.append(f"![{plot}]({plot})")
-    path.write_text("\n".join(text) + "\n")
+    atomic_write_text(path, "\n".join(text) + "\n")
 
 
 def plot_test_section(
@@ -547,7 +554,7 @@ def plot_test_section(
     for axis in axes:
         axis.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
     plt.close(fig)
 
 
@@ -591,7 +598,7 @@ def plot_driving_dynamics(
     axes[0].legend(loc="upper right", fontsize="small")
     axes[1].set_xlabel(f"t / s (section {section.name})")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
     plt.close(fig)
 
 
@@ -647,14 +654,14 @@ def add_speed_schedule(
     if block["kept"]:
         write_params_file(out / "tuned.yaml", schedule, sections)
     report["speed_schedule"] = block
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
 
 
 def add_ros_validation(out: Path, report: dict[str, object], validation: dict[str, object]) -> None:
     """Add a planner node's validation to report.json and report.md."""
     report["ros_validation"] = validation
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
 
 
@@ -668,7 +675,7 @@ def write_summary(
     report = summarize(result, data)
     tuned = scaled_like(result.tuned_cfp, result.dcfp)
     write_params_file(out / "tuned.yaml", tuned, data.train)
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
     return report, tuned
 
@@ -713,7 +720,10 @@ def write_outputs(
         {split: dynamics_summary(drives[split]) if split in drives else None for split in splits}
     )
     report["driving_dynamics"] = dynamics
-    report["warnings"] = closed_loop_warnings(data, splits, runs, result.dcfp)
+    report["warnings"] = [
+        *(dict(w) for w in data.warnings),
+        *closed_loop_warnings(data, splits, runs, result.dcfp),
+    ]
     if result.limits:
         add_limits(report, result, drives)
     if data.test:
@@ -749,6 +759,6 @@ def write_outputs(
             "split": split,
             "section": sections[longest].name,
         }
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     write_markdown(out / "report.md", report)
     return report

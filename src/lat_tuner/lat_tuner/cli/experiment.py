@@ -3,12 +3,26 @@
 Each set is tuned on the training data and judged on the test data; prints
 a table like the paper's Tables 2-3 and writes experiment.md / .json.
 
+One experiment at a time writes ``--out`` (a lock beside it, as tune's); ``--out`` is
+probed by a write before any tuning. Each set's tuning keeps its checkpoint in
+``OUT/checkpoints/draw_<i>/<set>_<optimizer>.npz`` after every generation, and
+``OUT/experiment_state.json`` says what the experiment is and which sets are
+finished: a killed or interrupted experiment continues with ``--resume`` to the
+uninterrupted run's costs, bit for bit. ``--repeats K`` runs the protocol over K
+draws of the split (split seeds seed .. seed+K-1, the paper's test share; a folder
+split into train/ and test/ is pooled and split again) and adds the spread of the
+result over the draws (``repeats`` and ``summary`` in experiment.json). ``--datasets K``
+(instead of ``--data``) makes the data too: K datasets of ``make_dataset`` seeds
+S..S+K-1 (``--dataset-seed S``, default 2025; ``--dataset-duration``, default the
+paper's 927 s), prepared in memory, each split with every split seed: K x repeats draws.
+
 Example::
 
     experiment --data .cache/dataset/prepared --sets A-J --seed 1 --out out/experiment
     experiment --data bags --generate 5 --seed 1 --out out/generated
     experiment --data .cache/dataset/prepared --sets A-J --optimizer de,cmaes --out out/both
     experiment --data bags --sets A --limit-sweep lateral_jerk_rms=0.15,0.2,0.25 --out out/sweep
+    experiment --data bags --sets A-J --repeats 5 --seed 1 --out out/repeats
 """
 
 from __future__ import annotations
@@ -20,11 +34,22 @@ import sys
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import NamedTuple
 
 from lat_planner.planner_parameters import PARAMETER_SPECS
-from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_planner.weights import DesiredCostFunctionParameters
+from lat_sim.cli.arguments import (
+    OneLineArgumentParser,
+    fail,
+    finite_float,
+    positive_int,
+    seed_argument,
+)
+from lat_sim.closed_loop.ride_limits import RideLimit
+from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.data.prepare import PrepareOptions
 from lat_sim.errors import SimError
+from lat_sim.output_files import OutputFolderError, atomic_write_text, folder_lock
 
 from lat_tuner import horizon_study
 from lat_tuner.backends.base import check_backend_options
@@ -32,22 +57,33 @@ from lat_tuner.cli.arguments import (
     add_backend_arguments,
     add_objective_arguments,
     add_search_arguments,
+    check_out_folder,
     objective_limits,
     search_settings,
 )
-from lat_tuner.data import load_tuning_data
+from lat_tuner.data import TuningData, load_tuning_data
 from lat_tuner.errors import TunerError
 from lat_tuner.experiment import (
+    SetOutcome,
     comparison_markdown,
     deviations_markdown,
     generate_dcfps,
+    repeats_markdown,
+    repeats_summary,
     run_experiment,
+    split_draws,
     table_markdown,
 )
 from lat_tuner.paper_sets import SET_NAMES, paper_dcfp
+from lat_tuner.search.checkpoint import normalized
 from lat_tuner.search.problem import scaled_like
+from lat_tuner.search.settings import SearchSettings
 
 PROG = "lat_tuner experiment"
+DATASET_SEED = 2025  # make_dataset's default seed
+PAPER_DURATION_S = 927.0  # make_dataset's default: the paper's seconds of sections
+STATE_FILE = "experiment_state.json"
+CHECKPOINTS = "checkpoints"
 
 
 def parse_sets(text: str) -> list[str]:
@@ -160,13 +196,16 @@ def _study(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
             "cost_per_second": "J Ts / T: the stage cost summed times Ts, per second of data",
             "cells": [c.as_json() for c in cells],
         }
-        (args.out / "horizon_study.json").write_text(json.dumps(summary, indent=2) + "\n")
-        (args.out / "horizon_study.md").write_text(
-            f"# Horizon and sample-time study (set {names[0]})\n\n{table}\n"
+        atomic_write_text(args.out / "horizon_study.json", json.dumps(summary, indent=2) + "\n")
+        atomic_write_text(
+            args.out / "horizon_study.md",
+            f"# Horizon and sample-time study (set {names[0]})\n\n{table}\n",
         )
         horizon_study.heat_map(cells, args.out / "horizon_study.png")
+    except OutputFolderError as err:
+        fail(PROG, f"study done but writing it failed: {err}")
     except OSError as err:
-        fail(PROG, f"cannot write to {args.out}: {err}")
+        fail(PROG, f"study done but writing it failed: cannot write to {args.out}: {err}")
     print(table)
     return 0
 
@@ -218,7 +257,7 @@ def _limit_sweep(parser: OneLineArgumentParser, args: argparse.Namespace) -> int
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = OneLineArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", required=True, nargs="+", type=Path, metavar="DIR_OR_BAG")
+    parser.add_argument("--data", nargs="+", type=Path, metavar="DIR_OR_BAG")
     parser.add_argument("--sets", help="paper sets: A-J (default), A,C,F or all")
     parser.add_argument(
         "--generate",
@@ -227,6 +266,40 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="instead: K sets from neutral weights x factors in [0.25, 4]",
     )
     parser.add_argument("--out", required=True, type=Path, metavar="DIR")
+    parser.add_argument(
+        "--repeats",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="run the protocol over K draws of the train/test split, split seeds "
+        "seed..seed+K-1 (default 1: the one split, as given or drawn with --seed)",
+    )
+    parser.add_argument(
+        "--datasets",
+        type=positive_int,
+        metavar="K",
+        help="instead of --data: K datasets made as make_dataset makes them, seeds "
+        "S..S+K-1 (--dataset-seed), each split with every split seed of --repeats",
+    )
+    parser.add_argument(
+        "--dataset-seed",
+        type=seed_argument,
+        default=DATASET_SEED,
+        metavar="S",
+        help=f"--datasets: the first make_dataset seed (default {DATASET_SEED})",
+    )
+    parser.add_argument(
+        "--dataset-duration",
+        type=finite_float,
+        default=PAPER_DURATION_S,
+        metavar="S",
+        help="--datasets: section seconds per dataset (default 927, the paper's)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help=f"continue the experiment in DIR ({STATE_FILE}, {CHECKPOINTS}/)",
+    )
     study = parser.add_argument_group(
         "horizon and sample-time study (raw bags in --data, prepared once per Ts; one set)"
     )
@@ -250,54 +323,183 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_objective_arguments(parser)
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
-    if args.limit_sweep is not None:
-        return _limit_sweep(parser, args)
-    if args.horizons is not None or args.sample_times is not None:
-        if args.limit or args.settle:
-            parser.error("--limit and --settle are for the DCFP sets, not the horizon study")
-        return _study(parser, args)
-    try:
-        searches = [search_settings(args, name) for name in args.optimizer]
-        check_backend_options(args.backend, args.scheduler, args.workers)
-        limits = objective_limits(args)
-        if limits and args.backend == "ros":
-            raise ValueError(
-                "--limit needs each candidate's driving-dynamics figures, which the ros "
-                "backend does not give: use --backend inprocess, reference or dask"
-            )
-        if args.generate is not None and args.generate < 1:
-            raise ValueError(f"--generate must be >= 1, got {args.generate}")
-        if args.generate is not None and args.sets is not None:
-            raise ValueError("--sets and --generate exclude each other: give one")
-        names = [] if args.generate else parse_sets(args.sets or "A-J")
-    except (ValueError, TunerError) as err:
-        parser.error(str(err))
-    try:
-        data = load_tuning_data(args.data, seed=args.seed)
-        if args.generate:
-            sets = generate_dcfps(data.train, args.generate, args.seed)
-        else:
-            sets = [(name, paper_dcfp(name)) for name in names]
-        outcomes = run_experiment(
-            data,
-            sets,
-            searches,
-            backend=args.backend,
-            scheduler=args.scheduler,
-            workers=args.workers,
-            settle_s=args.settle,
-            limits=limits,
+    study_asked = args.horizons is not None or args.sample_times is not None
+    if study_asked and (args.limit or args.settle):
+        parser.error("--limit and --settle are for the DCFP sets, not the horizon study")
+    if args.limit_sweep is not None and (
+        args.repeats != 1 or args.resume or args.datasets is not None
+    ):
+        parser.error("--repeats, --datasets and --resume are for the protocol, not --limit-sweep")
+    if study_asked and (args.repeats != 1 or args.resume or args.datasets is not None):
+        parser.error(
+            "--repeats, --datasets and --resume are for the protocol, not the horizon study"
         )
-    except (TunerError, SimError) as err:
+    if (args.data is None) == (args.datasets is None):
+        parser.error("give the data: --data DIR_OR_BAG ... or --datasets K (one of them)")
+    if args.datasets is None and (
+        args.dataset_seed != DATASET_SEED or args.dataset_duration != PAPER_DURATION_S
+    ):
+        parser.error("--dataset-seed and --dataset-duration are for --datasets")
+    if not args.dataset_duration > 0.0:
+        parser.error(f"--dataset-duration must be > 0 s, got {args.dataset_duration}")
+    limits: tuple[RideLimit, ...] = ()
+    if not study_asked and args.limit_sweep is None:
+        try:
+            searches = [search_settings(args, name) for name in args.optimizer]
+            check_backend_options(args.backend, args.scheduler, args.workers)
+            limits = objective_limits(args)
+            if limits and args.backend == "ros":
+                raise ValueError(
+                    "--limit needs each candidate's driving-dynamics figures, which the ros "
+                    "backend does not give: use --backend inprocess, reference or dask"
+                )
+            if args.generate is not None and args.generate < 1:
+                raise ValueError(f"--generate must be >= 1, got {args.generate}")
+            if args.generate is not None and args.sets is not None:
+                raise ValueError("--sets and --generate exclude each other: give one")
+            names = [] if args.generate else parse_sets(args.sets or "A-J")
+        except (ValueError, TunerError) as err:
+            parser.error(str(err))
+    check_out_folder(parser, args.out)
+    try:
+        with folder_lock(args.out, PROG):  # one experiment per --out, held to the end
+            if args.limit_sweep is not None:
+                return _limit_sweep(parser, args)
+            if study_asked:
+                return _study(parser, args)
+            return _protocol(args, searches, names, limits)
+    except SimError as err:  # the lock: busy, or the folder cannot be written
         fail(PROG, str(err))
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted", 130)
-    table = table_markdown(outcomes) + "\n\n" + deviations_markdown(outcomes)
-    if len(searches) > 1:
-        table += "\n\n" + comparison_markdown(outcomes)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "experiment.md").write_text("# Experiment\n\n" + table + "\n")
-    records = [
+
+
+class Draw(NamedTuple):
+    """One draw of the protocol's data: its train/test split and the seeds that made it
+    (None: the split given in --data; the data of --data)."""
+
+    data: TuningData
+    split_seed: int | None
+    dataset_seed: int | None
+
+    @property
+    def label(self) -> str:
+        seeds = [] if self.dataset_seed is None else [f"dataset seed {self.dataset_seed}"]
+        seeds.append("given split" if self.split_seed is None else f"split seed {self.split_seed}")
+        return ", ".join(seeds)
+
+
+def _dataset_sections(seed: int, duration_s: float) -> list[PreparedSection]:
+    """The sections ``make_dataset --seed SEED --duration D`` prepares, made in memory
+    (the same drives and names: drive_000_000, ...)."""
+    from lat_sim.cli.make_dataset import dataset_drives
+    from lat_sim.data.prepare import prepare_drive
+
+    sections: list[PreparedSection] = []
+    for i, drive in enumerate(dataset_drives(seed, duration_s)):
+        sections += prepare_drive(drive, f"drive_{i:03d}", PrepareOptions()).sections
+    return sections
+
+
+def _draws(args: argparse.Namespace) -> list[Draw]:
+    """The data of each draw, and its seeds."""
+    seeds = list(range(args.seed, args.seed + args.repeats))
+    if args.datasets is not None:
+        draws = []
+        for dataset_seed in range(args.dataset_seed, args.dataset_seed + args.datasets):
+            source = f"make_dataset --seed {dataset_seed} --duration {args.dataset_duration:g}"
+            sections = _dataset_sections(dataset_seed, args.dataset_duration)
+            split = split_draws(sections, source, args.seed, args.repeats)
+            draws += [Draw(d, s, dataset_seed) for d, s in zip(split, seeds, strict=True)]
+        return draws
+    if args.repeats == 1:
+        data = load_tuning_data(args.data, seed=args.seed)
+        return [Draw(data, None if data.split == "given" else args.seed, None)]
+    paths = [Path(p) for p in args.data]
+    if len(paths) == 1 and (paths[0] / "train").is_dir():
+        pooled = load_tuning_data(paths, seed=args.seed)
+        sections = [*pooled.train, *pooled.test]
+    else:
+        pooled = load_tuning_data(paths, test_fraction=0.0)
+        sections = pooled.train
+    split = split_draws(sections, pooled.source, args.seed, args.repeats, pooled.warnings)
+    return [Draw(d, s, None) for d, s in zip(split, seeds, strict=True)]
+
+
+def _distinct_splits(draws: Sequence[Draw]) -> int:
+    """How many draws differ in their test sections; a warning on stderr names each
+    draw that repeats an earlier one (the split search finds the same best split for
+    several seeds when the data has few sections: those draws add no spread)."""
+    seen: dict[tuple[object, ...], int] = {}
+    for i, draw in enumerate(draws):
+        key = (draw.dataset_seed, *sorted(s.name for s in draw.data.test))
+        if key in seen:
+            j = seen[key]
+            print(
+                f"{PROG}: warning: draws {j + 1} and {i + 1} ({draws[j].label} and "
+                f"{draw.label}) have the same test sections: with this few sections the "
+                "split search finds the same best split for several seeds",
+                file=sys.stderr,
+            )
+        else:
+            seen[key] = i
+    return len(seen)
+
+
+def _identity(
+    args: argparse.Namespace,
+    searches: Sequence[SearchSettings],
+    sets: Sequence[tuple[str, DesiredCostFunctionParameters]],
+    draws: Sequence[Draw],
+    limits: Sequence[RideLimit] = (),
+) -> dict[str, object]:
+    """What a resumed experiment must share with the one it continues."""
+    from lat_tuner.data import fingerprint
+
+    return normalized(
+        {
+            "data": [str(p) for p in args.data]
+            if args.data is not None
+            else ["make_dataset", args.dataset_seed, args.datasets, args.dataset_duration],
+            "sets": [[name, asdict(dcfp)] for name, dcfp in sets],
+            "settings": [asdict(s) for s in searches],
+            "backend": args.backend,
+            "seed": args.seed,
+            "repeats": args.repeats,
+            "settle_s": args.settle,
+            "limits": {limit.name: limit.value for limit in limits},
+            "draws": [[fingerprint(d.data.train), fingerprint(d.data.test)] for d in draws],
+        }
+    )
+
+
+def _write_state(path: Path, identity: dict[str, object], finished: list[str]) -> None:
+    state = {"identity": identity, "finished": finished}
+    atomic_write_text(path, json.dumps(state, indent=2) + "\n")
+
+
+def _resumed_state(path: Path, identity: dict[str, object]) -> list[str]:
+    """The finished sets of the experiment in ``path``, refused unless it is this one."""
+    try:
+        state = json.loads(path.read_text())
+        stored, finished = state["identity"], list(state["finished"])
+    except FileNotFoundError:
+        fail(PROG, f"--resume: {path.parent} holds no experiment to continue ({path} is missing)")
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        fail(PROG, f"--resume: {path} is not an experiment's state: {err}")
+    if not isinstance(stored, dict):
+        fail(PROG, f"--resume: {path} is not an experiment's state")
+    differ = [key for key in identity if stored.get(key) != identity[key]]
+    if differ:
+        fail(
+            PROG,
+            f"--resume: {path.parent} holds another experiment (its {', '.join(differ)} "
+            "differ from these options): give the options it was started with, or "
+            "another --out",
+        )
+    return [str(f) for f in finished]
+
+
+def _records(outcomes: Sequence[SetOutcome]) -> list[dict[str, object]]:
+    return [
         {
             "set": o.name,
             "optimizer": o.optimizer,
@@ -327,19 +529,141 @@ def main(argv: Sequence[str] | None = None) -> int:
         }
         for o in outcomes
     ]
-    summary = {
+
+
+def _tables(outcomes: Sequence[SetOutcome], several: bool) -> str:
+    table = table_markdown(outcomes) + "\n\n" + deviations_markdown(outcomes)
+    if several:
+        table += "\n\n" + comparison_markdown(outcomes)
+    return table
+
+
+def _protocol(
+    args: argparse.Namespace,
+    searches: list[SearchSettings],
+    names: list[str],
+    limits: Sequence[RideLimit] = (),
+) -> int:
+    """Load, tune every set of every draw (checkpointed), write the outputs (under the
+    lock of ``--out``)."""
+    state_path, checkpoints = args.out / STATE_FILE, args.out / CHECKPOINTS
+    if not args.resume and (state_path.exists() or checkpoints.exists()):
+        fail(
+            PROG,
+            f"{args.out} holds an earlier experiment ({STATE_FILE}, {CHECKPOINTS}/): "
+            "continue it with --resume, or choose another --out",
+        )
+    try:
+        draws = _draws(args)
+        for warning in draws[0].data.warnings:  # also in experiment.json "warnings"
+            print(f"{PROG}: warning: {warning['message']}", file=sys.stderr)
+        if args.generate:
+            sets = generate_dcfps(draws[0].data.train, args.generate, args.seed)
+        else:
+            sets = [(name, paper_dcfp(name)) for name in names]
+        identity = _identity(args, searches, sets, draws, limits)
+        distinct = _distinct_splits(draws)
+        if args.resume:
+            finished = _resumed_state(state_path, identity)
+        else:
+            finished = []
+            _write_state(state_path, identity, finished)
+        by_draw: list[list[SetOutcome]] = []
+        for i, draw in enumerate(draws):
+            label = f"draw {i + 1}"
+
+            def done(outcome: SetOutcome, label: str = label) -> None:
+                entry = f"{label}: {outcome.name} {outcome.optimizer}"
+                if entry not in finished:
+                    finished.append(entry)
+                _write_state(state_path, identity, finished)
+
+            by_draw.append(
+                run_experiment(
+                    draw.data,
+                    sets,
+                    searches,
+                    backend=args.backend,
+                    scheduler=args.scheduler,
+                    workers=args.workers,
+                    checkpoints=checkpoints / f"draw_{i + 1}",
+                    resume=args.resume,
+                    settle_s=args.settle,
+                    limits=limits,
+                    on_outcome=done,
+                )
+            )
+    except OutputFolderError as err:  # a checkpoint or the state: what was there is kept
+        fail(
+            PROG,
+            f"{err}; the finished sets and the last complete generation are kept in "
+            f"{checkpoints}: free space or fix the folder, then continue with --resume",
+        )
+    except (TunerError, SimError) as err:
+        fail(PROG, str(err))
+    except KeyboardInterrupt:
+        fail(
+            PROG,
+            f"interrupted; the finished sets and the last complete generation are kept in "
+            f"{checkpoints}: continue with --resume",
+            130,
+        )
+    several = len(searches) > 1
+    spreads = {s.optimizer: repeats_summary(by_draw, s.optimizer) for s in searches}
+    if len(draws) == 1:
+        table = _tables(by_draw[0], several)
+    else:
+        parts = [
+            f"## Draw {i + 1} ({draw.label})\n\n{_tables(outcomes, several)}"
+            for i, (draw, outcomes) in enumerate(zip(draws, by_draw, strict=True))
+        ]
+        labels = [draw.label for draw in draws]
+        table = (
+            "\n\n".join(parts)
+            + "\n\n## Over the draws\n\n"
+            + "\n\n".join(repeats_markdown(spread, labels) for spread in spreads.values())
+        )
+    first = spreads[searches[0].optimizer]
+    summary = first.as_json() | {"distinct_splits": distinct}
+    if several:
+        summary["by_optimizer"] = {name: spread.as_json() for name, spread in spreads.items()}
+    record = {
         "seed": args.seed,
-        "data": data.source,
+        "data": draws[0].data.source,
         "optimizers": list(args.optimizer),
         "settings": {s.optimizer: asdict(s) for s in searches},
         "backend": args.backend,
         "settle_s": args.settle,
         "limits": {limit.name: limit.value for limit in limits},
-        "train_sections": len(data.train),
-        "test_sections": len(data.test),
-        "sets": records,
+        "train_sections": len(draws[0].data.train),
+        "test_sections": len(draws[0].data.test),
+        "warnings": [dict(w) for w in draws[0].data.warnings],
+        "sets": _records(by_draw[0]),
+        "repeats": [
+            {
+                "draw": i + 1,
+                "split_seed": draw.split_seed,
+                "dataset_seed": draw.dataset_seed,
+                "data": draw.data.source,
+                "train_sections": [s.name for s in draw.data.train],
+                "test_sections": [s.name for s in draw.data.test],
+                "mean_test_change": first.draw_mean_test_changes[i],
+                "sets": _records(outcomes),
+            }
+            for i, (draw, outcomes) in enumerate(zip(draws, by_draw, strict=True))
+        ],
+        "summary": summary,
     }
-    (args.out / "experiment.json").write_text(json.dumps(summary, indent=2) + "\n")
+    try:
+        atomic_write_text(args.out / "experiment.md", "# Experiment\n\n" + table + "\n")
+        atomic_write_text(args.out / "experiment.json", json.dumps(record, indent=2) + "\n")
+    except OutputFolderError as err:
+        fail(
+            PROG,
+            f"experiment done but writing it failed: {err}; each file is the old one or "
+            "none, the tunings are kept: free space or fix the folder, then --resume "
+            "writes them",
+        )
     print(table)
     return 0
 

@@ -13,7 +13,6 @@ values on the training data (the outputs are written, marked infeasible), 130 in
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -24,14 +23,15 @@ from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
 from lat_sim.closed_loop.ride_limits import RideLimit
-from lat_sim.data.output_folder import folder_lock
 from lat_sim.errors import SimError
+from lat_sim.output_files import OutputFolderError, folder_lock
 
 from lat_tuner.backends.base import check_backend_options, make_backend
 from lat_tuner.cli.arguments import (
     add_backend_arguments,
     add_objective_arguments,
     add_search_arguments,
+    check_out_folder,
     dcfp_argument,
     objective_limits,
     search_settings,
@@ -241,15 +241,35 @@ def validate(out: Path, report: dict[str, object], result: TuneResult, data: Tun
     )
 
 
-def check_out_folder(parser: OneLineArgumentParser, out: Path) -> None:
-    """Before anything is evaluated: --out is a folder that can be written (or made)."""
-    if out.exists() and not out.is_dir():
-        parser.error(f"--out {out} exists and is not a folder")
-    if out.is_symlink():
-        parser.error(f"--out {out} is a link: give the folder itself")
-    parent = next((p for p in (out, *out.parents) if p.exists()), Path("."))
-    if not os.access(parent, os.W_OK | os.X_OK):
-        parser.error(f"--out {out}: {parent} is not writable")
+def check_before_tuning(
+    args: argparse.Namespace, data: TuningData, dcfp: DesiredCostFunctionParameters
+) -> None:
+    """What would fail only after the search, refused before it: a DCFP whose own
+    planner's J on the training data is not finite (weights that overflow: the report
+    could not be written), and ``--validate-ros`` on sections without the geometry a
+    planner node needs."""
+    from lat_sim.closed_loop.evaluators import evaluate
+
+    if args.validate_ros:
+        sections = data.test or data.train
+        bare = next((s.name for s in sections if s.geometry is None), None)
+        if bare is not None:
+            raise TunerError(
+                f"--validate-ros replays through a planner node, which needs the sections' "
+                f"geometry (bags, or folders prepared by this version): section {bare} has "
+                "none; nothing was tuned"
+            )
+    try:
+        planner = dcfp.as_planner_parameters(decay=1.0)
+        cost = evaluate(data.train, planner, dcfp, "fast").total_cost
+        problem = None if np.isfinite(cost) else f"J = {cost}"
+    except SimError as err:  # the evaluators refuse a J that is not finite
+        problem = str(err)
+    if problem is not None:
+        raise TunerError(
+            f"--dcfp {args.dcfp}: the DCFP planner's J on the training data is not finite "
+            f"({problem}): weights this large overflow, scale them down; nothing was tuned"
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -304,6 +324,9 @@ def run(
         )
     try:
         data = load_tuning_data(args.data, args.test_fraction, args.seed)
+        for warning in data.warnings:  # also in report.json "warnings"
+            print(f"{PROG}: warning: {warning['message']}", file=sys.stderr)
+        check_before_tuning(args, data, dcfp)
         if args.resume:  # before a backend (a cluster, planner nodes) is started
             check_checkpoint(
                 checkpoint,
@@ -366,6 +389,12 @@ def run(
             "continue with --resume",
             130,
         )
+    except OutputFolderError as err:  # the checkpoint: the one before is intact
+        fail(
+            PROG,
+            f"{err}; the last complete generation is kept in {checkpoint}: free space or "
+            "fix the folder, then continue with --resume",
+        )
     except (TunerError, SimError) as err:
         fail(PROG, str(err))
     finally:
@@ -375,7 +404,12 @@ def run(
     try:
         report = write_outputs(args.out, result, data, plots=not args.no_plots)
     except (SimError, OSError) as err:
-        fail(PROG, f"tuning done but writing the report failed: {err}")
+        fail(
+            PROG,
+            f"tuning done but writing the report failed: {err}; each report file is the "
+            f"old one or none, the tuning is kept in {checkpoint}: free space or fix the "
+            "folder, then --resume writes the report",
+        )
     print_table(report)
     if args.speed_bands:
         speed_schedule(args, report, result, data, settings)

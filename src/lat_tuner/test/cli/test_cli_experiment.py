@@ -278,3 +278,302 @@ def test_a_bad_limit_sweep_is_one_line(
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err
+
+
+def _one_line_exit(capsys: pytest.CaptureFixture, argv: list[str]) -> tuple[int, str]:
+    with pytest.raises(SystemExit) as info:
+        experiment_cli.main(argv)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith("lat_tuner experiment: error: ")
+    return int(info.value.code), err
+
+
+def test_an_out_that_cannot_be_written_is_refused_before_tuning(
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    spies: dict[str, Spy],
+    full_disk: object,
+) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("kept")
+    code, err = _one_line_exit(capsys, _args(prepared, afile))
+    assert code == 2 and "exists and is not a folder" in err and afile.read_text() == "kept"
+    code, err = _one_line_exit(capsys, _args(prepared, Path("/proc/x")))
+    assert code == 2 and "cannot write to /proc/x" in err
+    (tmp_path / "full").mkdir()
+    full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]
+    code, err = _one_line_exit(capsys, _args(prepared, tmp_path / "full" / "o"))
+    assert code == 2 and "No space left on device" in err
+    assert not spies["load_tuning_data"].calls and not spies["run_experiment"].calls
+
+
+def test_a_second_experiment_into_one_out_is_refused(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, spies: dict[str, Spy]
+) -> None:
+    from lat_sim.output_files import folder_lock
+
+    out = tmp_path / "o"
+    with folder_lock(out, "lat_tuner experiment"):  # the first one, still tuning
+        code, err = _one_line_exit(capsys, _args(prepared, out))
+    assert code == 1 and "is being written by lat_tuner experiment (pid" in err
+    assert not spies["run_experiment"].calls and not out.exists()
+
+
+def test_an_earlier_experiment_is_kept_unless_resumed_and_resume_checks_it(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out)) == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert Path("checkpoints/draw_1/A_de.npz") in before
+    capsys.readouterr()
+    code, err = _one_line_exit(capsys, _args(prepared, out))
+    assert code == 1 and "holds an earlier experiment" in err and "--resume" in err
+    code, err = _one_line_exit(capsys, _args(prepared, out, seed="5", resume=""))
+    assert code == 1 and "holds another experiment (its settings, seed differ" in err
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before
+    code, err = _one_line_exit(capsys, _args(prepared, tmp_path / "new", resume=""))
+    assert code == 1 and "holds no experiment to continue" in err
+    # Resuming a finished experiment gives its results again, without a generation.
+    assert experiment_cli.main(_args(prepared, out, resume="")) == 0
+    again = json.loads((out / "experiment.json").read_text())
+    first = json.loads(before[Path("experiment.json")])
+    assert _costs(again) == _costs(first)
+
+
+def _costs(summary: dict) -> list[tuple]:
+    """What a resumed experiment must give bit for bit (times may differ)."""
+    return [
+        (
+            draw["draw"],
+            record["set"],
+            record["optimizer"],
+            record["test_cost_dcfp_planner"],
+            record["test_cost_tuned_planner"],
+            record["best_train_cost"],
+            tuple(record["tuned_cfp"].values()),
+            tuple(g["best_cost"] for g in record["history"]),
+        )
+        for draw in summary["repeats"]
+        for record in draw["sets"]
+    ]
+
+
+def test_a_full_disk_at_the_end_keeps_the_old_outputs_and_resume_writes_them(
+    prepared: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    monkeypatch: pytest.MonkeyPatch,
+    full_disk: object,
+) -> None:
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out)) == 0
+    old = {name: (out / name).read_bytes() for name in ("experiment.json", "experiment.md")}
+    real = experiment_cli.repeats_summary
+
+    def full_then(*args: object, **kwargs: object) -> object:
+        full_disk.fill(out)  # type: ignore[attr-defined]
+        return real(*args, **kwargs)  # type: ignore[operator]
+
+    monkeypatch.setattr(experiment_cli, "repeats_summary", full_then)
+    capsys.readouterr()
+    code, err = _one_line_exit(capsys, _args(prepared, out, resume="", popsize="2"))
+    assert code == 1  # other options: refused before anything is written
+    code, err = _one_line_exit(capsys, _args(prepared, out, resume=""))
+    assert code == 1 and "experiment.md: No space left on device" in err and "--resume" in err
+    assert {name: (out / name).read_bytes() for name in old} == old
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    full_disk.free()  # type: ignore[attr-defined]
+    monkeypatch.setattr(experiment_cli, "repeats_summary", real)
+    assert experiment_cli.main(_args(prepared, out, resume="")) == 0
+
+
+@pytest.fixture(scope="module")
+def many_short(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """20 short sections in one folder: enough for split seeds to draw different splits
+    (seeds 4 and 5 do, 5 and 6 find the same best split)."""
+    from lat_sim.closed_loop.section import save_section
+    from lat_sim.data.synthetic import random_sections
+
+    folder = tmp_path_factory.mktemp("many_short")
+    for section in random_sections(11, 20, duration_s=(3.0, 4.0)):
+        save_section(section, folder / f"{section.name}.npz")
+    return folder
+
+
+def test_repeats_draw_that_many_splits_and_summarise_their_spread(
+    many_short: Path, tmp_path: Path, capsys: pytest.CaptureFixture, spies: dict[str, Spy]
+) -> None:
+    import numpy as np
+
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(many_short, out, sets="A", repeats="3", seed="4")) == 0
+    captured = capsys.readouterr()
+    summary = json.loads((out / "experiment.json").read_text())
+    draws = summary["repeats"]
+    assert [d["split_seed"] for d in draws] == [4, 5, 6]
+    assert draws[0]["test_sections"] != draws[1]["test_sections"]  # the splits differ
+    assert draws[1]["test_sections"] == draws[2]["test_sections"]  # ... but not always:
+    assert summary["summary"]["distinct_splits"] == 2  # said, and warned about
+    assert "warning: draws 2 and 3 (split seed 5 and split seed 6) have the same test sections" in (
+        captured.err
+    )
+    for d in draws:  # every draw splits all the sections
+        assert len(d["train_sections"] + d["test_sections"]) == 20
+    means = [np.mean([r["relative_change"] for r in d["sets"]]) for d in draws]
+    s = summary["summary"]
+    assert s["draws"] == 3 and s["draw_mean_test_changes"] == pytest.approx(means, abs=0)
+    assert s["mean_test_change"] == pytest.approx(np.mean(means), rel=1e-12)
+    assert s["sd_test_change"] == pytest.approx(np.std(means, ddof=1), rel=1e-12)
+    assert s["sd_test_change"] > 0
+    assert s["improved_draws"] == sum(m < 0 for m in means)
+    changes_a = [d["sets"][0]["relative_change"] for d in draws]
+    assert s["sets"]["A"]["mean_test_change"] == pytest.approx(np.mean(changes_a), rel=1e-12)
+    assert summary["sets"] == draws[0]["sets"]
+    text = (out / "experiment.md").read_text()
+    assert "## Draw 3 (split seed 6)" in text and "Over 3 draws of the split (de)" in text
+    assert "| A |" in captured.out
+    assert len(spies["run_experiment"].calls) == 3
+
+
+def test_repeats_pool_a_given_split(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out, repeats="2")) == 0
+    draws = json.loads((out / "experiment.json").read_text())["repeats"]
+    for d in draws:  # train/ and test/ pooled: all six sections in every draw
+        assert sorted(d["train_sections"] + d["test_sections"]) == sorted(
+            f"synthetic_11_{i:03d}" for i in range(6)
+        )
+
+
+def test_one_draw_has_a_summary_without_a_spread(prepared: Path, tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out)) == 0
+    summary = json.loads((out / "experiment.json").read_text())
+    assert summary["repeats"][0]["split_seed"] is None  # the split given in --data
+    assert summary["summary"]["draws"] == 1 and summary["summary"]["sd_test_change"] is None
+
+
+@pytest.mark.slow
+def test_a_sigkilled_experiment_resumes_to_the_uninterrupted_costs_set_by_set(
+    prepared: Path, tmp_path: Path
+) -> None:
+    """Killed (SIGKILL) in the middle of the first set's tuning, after one finished set,
+    and after three of four; each time --resume; the costs equal the uninterrupted run's
+    bit for bit, set by set (times differ)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from ament_index_python.packages import get_package_prefix
+    from lat_tuner.search.checkpoint import read_checkpoint
+
+    executable = Path(get_package_prefix("lat_tuner")) / "lib" / "lat_tuner" / "experiment"
+
+    def command(out: Path, *extra: str) -> list[str]:
+        options = {"sets": "A,B", "seed": "3", "maxiter": "8", "popsize": "2", "repeats": "2"}
+        return [str(executable), *_args(prepared, out, **options), "--tol", "0", *extra]
+
+    full = subprocess.run(command(tmp_path / "full"), capture_output=True, text=True)
+    assert full.returncode == 0, full.stderr
+    cut = tmp_path / "cut"
+    state = cut / "experiment_state.json"
+    first = cut / "checkpoints" / "draw_1" / "A_de.npz"
+
+    def finished() -> int:
+        try:
+            return len(json.loads(state.read_text())["finished"])
+        except (OSError, ValueError):
+            return 0
+
+    def mid_first_set() -> bool:
+        try:
+            return finished() == 0 and read_checkpoint(first).generation >= 2
+        except Exception:  # not written yet
+            return False
+
+    moments = [mid_first_set, lambda: finished() >= 1, lambda: finished() >= 3]
+    for i, moment in enumerate(moments):
+        extra = ("--resume",) if i else ()
+        process = subprocess.Popen(
+            command(cut, *extra), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        )
+        deadline = time.monotonic() + 120
+        while process.poll() is None and time.monotonic() < deadline:
+            if moment():
+                os.kill(process.pid, signal.SIGKILL)
+                break
+            time.sleep(0.002)
+        assert process.wait(30) == -signal.SIGKILL, f"run {i + 1} ended before its kill"
+        assert not (cut / "experiment.json").exists()
+    assert finished() in (3, 4)  # the kill came after the third set (or the fourth)
+    resumed = subprocess.run(command(cut, "--resume"), capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    expected = json.loads((tmp_path / "full" / "experiment.json").read_text())
+    got = json.loads((cut / "experiment.json").read_text())
+    assert len(_costs(got)) == 4 and _costs(got) == _costs(expected)
+    assert got["summary"] == expected["summary"]
+
+
+def test_a_salvaged_bag_is_warned_about_and_in_experiment_json(
+    many_short: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from lat_sim.data.bag_writer import write_raw_bag
+    from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
+
+    drive, _ = synthetic_drive(3, SyntheticDriveOptions(duration_s=30.0))
+    bag = write_raw_bag(tmp_path / "cut", drive)
+    (file,) = bag.glob("*.mcap")
+    with file.open("r+b") as stream:
+        stream.truncate(int(file.stat().st_size * 0.6))
+    out = tmp_path / "o"
+    argv = _args(many_short, out)
+    argv.insert(argv.index("--data") + 2, str(bag))  # --data FOLDER BAG
+    assert experiment_cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert f"lat_tuner experiment: warning: bag {bag} is truncated (salvaged): read " in err
+    ((warning),) = json.loads((out / "experiment.json").read_text())["warnings"]
+    assert warning["kind"] == "salvaged_bag" and "lost" in warning["message"]
+
+
+@pytest.mark.slow
+def test_datasets_make_each_dataset_and_split_it_with_every_split_seed(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from lat_sim.cli.make_dataset import dataset_drives
+
+    out = tmp_path / "o"
+    argv = _args(Path("unused"), out, repeats="2", dataset_seed="7", dataset_duration="25")
+    argv[argv.index("--data") : argv.index("--data") + 2] = ["--datasets", "2"]
+    assert experiment_cli.main(argv) == 0
+    summary = json.loads((out / "experiment.json").read_text())
+    draws = summary["repeats"]
+    assert [(d["dataset_seed"], d["split_seed"]) for d in draws] == [(7, 0), (7, 1), (8, 0), (8, 1)]
+    assert draws[0]["data"] == "make_dataset --seed 7 --duration 25"
+    for d in draws:  # each dataset's own drives, every section in each of its draws
+        drives = len(dataset_drives(d["dataset_seed"], 25.0))
+        names = d["train_sections"] + d["test_sections"]
+        assert {n[: len("drive_000")] for n in names} == {f"drive_{i:03d}" for i in range(drives)}
+    assert summary["summary"]["draws"] == 4
+    assert "## Draw 3 (dataset seed 8, split seed 0)" in (out / "experiment.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"datasets": "2"}, "give the data: --data DIR_OR_BAG ... or --datasets K"),
+        ({"dataset_seed": "3"}, "--dataset-seed and --dataset-duration are for --datasets"),
+        ({"datasets": "0"}, "argument --datasets: must be an integer >= 1, got 0"),
+    ],
+)
+def test_datasets_options_are_checked(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, options: dict, message: str
+) -> None:
+    code, err = _one_line_exit(capsys, _args(prepared, tmp_path / "o", **options))
+    assert code == 2 and message in err

@@ -1,4 +1,4 @@
-"""Writing outputs safely (lat_sim.data.output_folder): files whole or not at all, one
+"""Writing outputs safely (lat_sim.output_files): files whole or not at all, one
 writer per folder, folders replaced in one step; nothing written through a link."""
 
 from __future__ import annotations
@@ -7,19 +7,22 @@ import os
 import re
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from lat_sim.data import output_folder
-from lat_sim.data.output_folder import (
+from lat_sim.output_files import (
     FolderBusyError,
     OutputFolderError,
     atomic_write,
     atomic_write_text,
     folder_lock,
     lock_path,
+    probe_output,
     staged_folder,
 )
+
+from lat_sim import output_files
 
 
 def test_atomic_write_leaves_the_old_file_on_failure(tmp_path: Path) -> None:
@@ -29,7 +32,7 @@ def test_atomic_write_leaves_the_old_file_on_failure(tmp_path: Path) -> None:
         stream.write(b"ne")
         raise OSError(28, "No space left on device")
 
-    with pytest.raises(OutputFolderError, match=r"a\.json: \[Errno 28\] No space left"):
+    with pytest.raises(OutputFolderError, match=r"a\.json: No space left on device$"):
         atomic_write(path, half)
     assert path.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
@@ -75,7 +78,7 @@ def test_a_lock_held_by_another_process(tmp_path: Path) -> None:
     out = tmp_path / "out"
     code = (
         "import sys, time\n"
-        "from lat_sim.data.output_folder import folder_lock\n"
+        "from lat_sim.output_files import folder_lock\n"
         f"with folder_lock({str(out)!r}, 'holder'):\n"
         "    print('locked', flush=True); sys.stdin.readline()\n"
     )
@@ -98,7 +101,7 @@ def test_a_staged_folder_replaces_the_target_only_on_commit(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, exchange: bool
 ) -> None:
     if not exchange:  # a system without renameat2: two renames
-        monkeypatch.setattr(output_folder, "_exchange", lambda a, b: False)
+        monkeypatch.setattr(output_files, "_exchange", lambda a, b: False)
     target = tmp_path / "out"
     target.mkdir()
     (target / "old.npz").write_text("old")
@@ -124,3 +127,76 @@ def test_a_new_target_gets_the_umask_permissions_and_stale_staging_goes(tmp_path
     mask = os.umask(0)
     os.umask(mask)
     assert (tmp_path / "out").stat().st_mode & 0o777 == 0o777 & ~mask
+
+
+def test_a_killed_writers_temporary_goes_with_the_next_write_a_live_ones_stays(
+    tmp_path: Path,
+) -> None:
+    dead = tmp_path / ".a.json.tmp-999999999-x.tmp"  # its process is gone
+    live = tmp_path / f".a.json.tmp-{os.getppid()}-y.tmp"  # a writer still running
+    other = tmp_path / ".b.json.tmp-999999999-z.tmp"  # another file's
+    for path in (dead, live, other):
+        path.write_text("half")
+    atomic_write_text(tmp_path / "a.json", "whole")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["a.json", live.name, other.name])
+
+
+def test_probe_output_says_in_one_line_why_an_output_cannot_be_written(
+    tmp_path: Path, full_disk: object
+) -> None:
+    probe_output(tmp_path / "new" / "deeper")  # writable: nothing made, nothing left
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "afile").write_text("")
+    with pytest.raises(OutputFolderError, match=r"afile: it exists and is not a folder$"):
+        probe_output(tmp_path / "afile")
+    with pytest.raises(OutputFolderError, match=r"afile/x: .*afile is not a folder$"):
+        probe_output(tmp_path / "afile" / "x")
+    with pytest.raises(OutputFolderError, match="cannot write to /proc/x: "):
+        probe_output(Path("/proc/x"))
+    (tmp_path / "full").mkdir()
+    full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]
+    with pytest.raises(OutputFolderError, match=r"full/out: No space left on device$"):
+        probe_output(tmp_path / "full" / "out")
+    assert list((tmp_path / "full").iterdir()) == []
+
+
+def test_a_staged_folder_the_writer_makes_itself(tmp_path: Path) -> None:
+    target = tmp_path / "bag"
+    with staged_folder(target, make=False) as staging:
+        assert not staging.path.exists() and staging.path.name == "bag"
+        with pytest.raises(OutputFolderError, match="nothing was written"):
+            staging.commit()
+        staging.path.mkdir()
+        (staging.path / "bag.mcap").write_text("data")
+        staging.commit()
+    assert (target / "bag.mcap").read_text() == "data"
+    assert [p.name for p in tmp_path.iterdir()] == ["bag"]
+
+
+@pytest.fixture
+def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
+    """A real 1 MiB tmpfs (where this process may mount one: root), else skipped."""
+    mount = tmp_path / "tmpfs"
+    mount.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)], capture_output=True
+    )
+    if done.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (the injected ENOSPC tests cover it)")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=False)
+
+
+def test_a_real_full_disk_leaves_the_old_file(small_tmpfs: Path) -> None:
+    path = atomic_write_text(small_tmpfs / "report.json", "old")
+    with pytest.raises(OutputFolderError, match=r"report\.json: No space left on device$"):
+        atomic_write(path, lambda stream: stream.write(b"x" * 2 * 2**20))
+    assert path.read_text() == "old" and [p.name for p in small_tmpfs.iterdir()] == [path.name]
+    staged = small_tmpfs / "out"
+    with pytest.raises(OutputFolderError, match="No space left on device"):
+        with staged_folder(staged) as staging:
+            atomic_write_text(staging.path / "a.npz", "y" * 2 * 2**20)
+            staging.commit()
+    assert not staged.exists() and [p.name for p in small_tmpfs.iterdir()] == [path.name]
