@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from lat_planner.errors import PlannerError
 from lat_planner.lane_geometry import Foot, LanePath, LaneReaderOptions, read_lane
 from lat_planner.qp import PlanningProblem
+from lat_planner.topic_table import LONGITUDINAL_PLAN
 
 DEFAULT_LANE_OPTIONS = LaneReaderOptions()
 
@@ -101,6 +102,17 @@ class PreviousPlan:
     stamp_ns: int
     sample_time_s: float
     curvature_rate: NDArray[np.float64]  # (N+1,)
+    curvature_accel: NDArray[np.float64] | None = None  # (N,): the inputs kappa_ddot
+
+    def curvature_accel_at(self, stamp_ns: int) -> float:
+        """The input kappa_ddot planned for ``stamp_ns`` (held over its step, as eq. 1
+        holds it), 0 outside the plan or without its inputs."""
+        if self.curvature_accel is None:
+            return 0.0
+        tau = math.floor((stamp_ns - self.stamp_ns) * 1e-9 / self.sample_time_s)
+        if not 0 <= tau < self.curvature_accel.shape[0]:
+            return 0.0
+        return float(self.curvature_accel[tau])
 
     def curvature_rate_at(self, stamp_ns: int) -> float | None:
         """kappa_dot planned for ``stamp_ns`` (linear between plan points), None outside."""
@@ -130,7 +142,9 @@ def check_motion(motion: VehicleMotion, what: str = "odom") -> None:
         )
 
 
-def check_plan(plan: LongitudinalPlan, horizon_steps: int, what: str = "longitudinal_plan") -> None:
+def check_plan(
+    plan: LongitudinalPlan, horizon_steps: int, what: str = LONGITUDINAL_PLAN.name
+) -> None:
     """Raise :class:`InputError` unless the plan has N+1 finite points, s increasing, v > 0."""
     s, v = plan.arc_length_m, plan.speed_mps
     if s.shape != (horizon_steps + 1,) or v.shape != s.shape:

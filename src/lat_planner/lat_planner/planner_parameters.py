@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 import yaml
 
 from lat_planner.errors import ParameterError
+from lat_planner.topic_table import CYCLE_MODES
 from lat_planner.weights import (
     STATE_WEIGHT_NAMES,
     WEIGHT_NAMES,
@@ -270,6 +271,81 @@ class PlannerParameters:
         else:
             weights = dict(zip((*WEIGHT_NAMES, "decay"), cfp.as_tuple(), strict=True))
         return cls(**weights, **others)
+
+
+# Start-up settings of the node (fixed for its life; DESIGN section 4). Ages and spans in
+# s. Defaults: odometry at 50 Hz may lose a few messages (0.1 s); a 15 Hz lane estimate
+# delivered 60 ms late is 0.13 s old at worst (0.5 s, the lock-step default since the
+# start); a plan at 10 Hz (0.5 s); stamps of processes on one clock agree (0.05 s ahead at
+# most); 1 s of odometry covers any camera latency; 10000 lane poses bound a cycle's work.
+STARTUP_SPECS: dict[str, ParameterSpec] = {
+    "max_lane_age": ParameterSpec(
+        "oldest lane estimate used, s before the cycle's stamp (lockstep) or time (timer)",
+        0.0,
+        60.0,
+    ),
+    "max_odom_age": ParameterSpec(
+        "timer mode: oldest odometry planned from, s before the cycle time", 0.0, 10.0
+    ),
+    "max_plan_age": ParameterSpec(
+        "timer mode: oldest longitudinal_plan used, s before the cycle time (older: the "
+        "constant-acceleration profile)",
+        0.0,
+        10.0,
+    ),
+    "max_future_stamp": ParameterSpec(
+        "timer mode: inputs stamped more than this many s ahead of the node clock are refused",
+        0.0,
+        10.0,
+    ),
+    "odom_history": ParameterSpec(
+        "timer mode: s of odometry kept to move a lane estimate in the vehicle frame into "
+        "odom at its stamp; older input stamps are refused",
+        0.05,
+        60.0,
+    ),
+    "max_lane_points": ParameterSpec(
+        "lane_model messages with more poses are refused (bounded work per cycle)", 2, 1_000_000
+    ),
+}
+
+
+@dataclass(frozen=True)
+class StartupParameters:
+    """The node's start-up settings (read once; a set to another value is refused).
+
+    ``qp_solver`` one of :data:`SOLVERS`; ``cycle_mode`` one of ``lockstep`` (default)
+    or ``timer`` (:class:`lat_planner.topic_table.CycleMode`); the numbers as
+    :data:`STARTUP_SPECS` says (seconds, a count)."""
+
+    qp_solver: str = "osqp"
+    publish_path: bool = True
+    wait_for_accel: bool = False
+    cycle_mode: str = "lockstep"
+    max_lane_age: float = 0.5
+    max_odom_age: float = 0.1
+    max_plan_age: float = 0.5
+    max_future_stamp: float = 0.05
+    odom_history: float = 1.0
+    max_lane_points: int = 10000
+
+    def __post_init__(self) -> None:
+        if self.qp_solver not in SOLVERS:
+            raise ParameterError(
+                f"qp_solver must be one of {', '.join(SOLVERS)}, got {self.qp_solver!r}"
+            )
+        if self.cycle_mode not in CYCLE_MODES:
+            raise ParameterError(
+                f"cycle_mode must be one of {', '.join(CYCLE_MODES)}, got {self.cycle_mode!r}"
+            )
+        for name, spec in STARTUP_SPECS.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParameterError(f"{name} must be a number, got {value!r}")
+            if not (math.isfinite(value) and spec.low <= value <= spec.high):
+                raise ParameterError(
+                    f"{name} must be in [{spec.low:g}, {spec.high:g}], got {value!r}"
+                )
 
 
 def yaml_value(value: float | int | Sequence[float]) -> str:

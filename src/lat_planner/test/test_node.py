@@ -157,9 +157,9 @@ def test_invalid_values_are_rejected_with_a_reason_and_change_nothing(
 
 class _Listener:
     """A node of its own that publishes anything on the planner's topics and collects
-    its ``/diagnostics`` statuses."""
+    its per-cycle statuses (``~/cycle_status``, or ``topic``)."""
 
-    def __init__(self, namespace: str = "/") -> None:
+    def __init__(self, namespace: str = "/", topic: str = "/lat_planner/cycle_status") -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from lat_sim.ros import sim_node
@@ -168,8 +168,9 @@ class _Listener:
         self.node = rclpy.create_node("listener", namespace=namespace, context=self.context)
         self.statuses: list[object] = []
         self.node.create_subscription(
-            DiagnosticArray, "/diagnostics", lambda m: self.statuses.extend(m.status), 100
+            DiagnosticArray, topic, lambda m: self.statuses.extend(m.status), 100
         )
+        self.topic = topic
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -177,8 +178,8 @@ class _Listener:
         import time
 
         end = time.monotonic() + timeout_s
-        while self.node.count_publishers("/diagnostics") < 1:
-            assert time.monotonic() < end, "nobody publishes /diagnostics"
+        while self.node.count_publishers(self.topic) < 1:
+            assert time.monotonic() < end, f"nobody publishes {self.topic}"
             self.executor.spin_once(timeout_sec=0.05)
         self.spin(0.5)
 

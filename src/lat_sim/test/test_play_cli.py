@@ -1,6 +1,6 @@
 """``lat_sim play`` (the installed executable) against the installed planner in a
 namespace: the JSON summary, a recorded MCAP bag (inputs, the planner's answers,
-/diagnostics, /tf odom -> base_link), and one line on stderr, no traceback, for bad
+~/cycle_status, /tf odom -> base_link), and one line on stderr, no traceback, for bad
 arguments (exit 2), a missing bag and a missing planner (exit 1)."""
 
 from __future__ import annotations
@@ -65,6 +65,7 @@ def test_json_summary(planner_in_namespace: object) -> None:
 
 
 TRAJECTORY_TOPIC = f"{NAMESPACE}/lat_planner/trajectory"
+STATUS_TOPIC = f"{NAMESPACE}/lat_planner/cycle_status"
 JOINT_TRAJECTORY_TOPICS = (f"{NAMESPACE}/longitudinal_plan", TRAJECTORY_TOPIC)
 RECORD_STEPS = 60
 
@@ -111,16 +112,16 @@ def test_record_writes_inputs_outputs_diagnostics_and_tf(recorded: Path) -> None
         f"{NAMESPACE}/lane_model": "nav_msgs/msg/Path",
         f"{NAMESPACE}/longitudinal_plan": "trajectory_msgs/msg/JointTrajectory",
         TRAJECTORY_TOPIC: "trajectory_msgs/msg/JointTrajectory",
-        "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+        STATUS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
         "/tf": "tf2_msgs/msg/TFMessage",
-    }
+    } | ({"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"} if "/diagnostics" in types else {})
     steps = RECORD_STEPS
     assert counts[f"{NAMESPACE}/odom"] == counts[f"{NAMESPACE}/longitudinal_plan"] == steps
-    assert counts["/tf"] == steps and counts["/diagnostics"] == steps
+    assert counts["/tf"] == steps and counts[STATUS_TOPIC] == steps
     assert counts[f"{NAMESPACE}/lane_model"] >= 1
     assert counts[TRAJECTORY_TOPIC] >= PLANNED_FRACTION * steps
 
-    for _, msg in messages["/diagnostics"]:
+    for _, msg in messages[STATUS_TOPIC] + messages.get("/diagnostics", []):
         assert len(msg.status) > 0
         assert all(s.name == f"{NAMESPACE}/lat_planner" for s in msg.status)
     for _, msg in messages[TRAJECTORY_TOPIC]:

@@ -60,6 +60,7 @@ def test_replay_cost_equals_evaluate_and_records_a_bag(
     with Reader(out_bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         lanes = len(set(comma_section.geometry.lane_of_row[: rows - 1].tolist()))
+    counts.pop("/diagnostics", None)  # the planner's summaries, about 1 Hz: maybe none
     assert counts == {
         "/lat_sim/centreline": 1,
         "/odom": rows - 1,
@@ -67,7 +68,7 @@ def test_replay_cost_equals_evaluate_and_records_a_bag(
         "/lane_model": lanes,
         "/longitudinal_plan": rows - 1,
         "/lat_planner/trajectory": rows - 1,
-        "/diagnostics": rows - 1,
+        "/lat_planner/cycle_status": rows - 1,
         "/tf": rows - 1,
     }
 

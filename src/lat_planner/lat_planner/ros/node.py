@@ -3,12 +3,14 @@
 Run::
 
     planner --ros-args --params-file share/lat_planner/config/planner.yaml [-r __ns:=/car1]
+    planner --ros-args -p cycle_mode:=timer ...   # in a vehicle
 
-What each topic carries is defined once, in :mod:`lat_planner.ros.topics`.
-This node only translates messages and parameters into calls of the core
-(:func:`lat_planner.frenet_state.planning_problem`, :mod:`lat_planner.mpc`).
+Topic names, types and QoS are in the one topic table (:mod:`lat_planner.topic_table`),
+what each message carries in :mod:`lat_planner.ros.topics`. This node only translates
+messages and parameters into calls of the core (:func:`lat_planner.frenet_state.
+planning_problem`, :mod:`lat_planner.timer_cycle`, :mod:`lat_planner.mpc`).
 
-Cycle rules:
+Cycle rules, ``cycle_mode: lockstep`` (the default; replays, ``play``, the ros backend):
 
 * A planning cycle runs for stamp S when ``odom`` and ``longitudinal_plan``
   stamped S have both arrived (and ``accel`` stamped S if the parameter
@@ -16,34 +18,61 @@ Cycle rules:
   arrived is used). A stamp planned before is planned again when a new set
   arrives (a replay run twice gets its answers twice).
 * The lane estimate is the newest ``lane_model`` stamped at or before S, at
-  most ``max_lane_age`` seconds old; without one the cycle is skipped.
+  most ``max_lane_age`` seconds old, in odometry's frame; without one the cycle
+  is skipped.
 * kappa_dot comes from ``accel``, else from this node's previous plan at S,
-  else 0 (the diagnostics status says which).
+  else 0 (the cycle status says which).
 * Bounded memory, documented eviction: at most ``MAX_PENDING_STAMPS``
   incomplete stamps are kept; beyond that the one that arrived first is
   dropped (so a flood of new stamps cannot lock out a later complete set),
   and a completed stamp drops every incomplete older one. The last
   ``MAX_LANES`` lane estimates to arrive are kept (by arrival, so a replay that
   starts earlier in time than the last one is not shadowed by its lanes).
-* Bad input of any kind (bytes that do not decode, NaN, a wrong horizon, a lane
-  that cannot be read) or a QP that is not solved: no plan for that cycle, one
-  ``/diagnostics`` status naming topic, stamp and reason, a throttled warning;
-  the node keeps running.
+
+Cycle rules, ``cycle_mode: timer`` (a vehicle: asynchronous sensors): every
+``sample_time`` on the node's clock (ROS time: ``use_sim_time`` works), at clock
+time t,
+
+* odometry: the newest message, at most ``max_odom_age`` old (refused beyond);
+* lane: the newest ``lane_model``, at most ``max_lane_age`` old, in ``odom`` or in
+  odometry's ``child_frame_id`` (e.g. ``base_link``) at its own stamp, moved into
+  ``odom`` with the odometry pose interpolated at that stamp from the last
+  ``odom_history`` seconds (:func:`lat_planner.timer_cycle.lane_in_odom_frame`);
+* speed profile: the newest ``longitudinal_plan`` at most ``max_plan_age`` old,
+  resampled to N+1 points at Ts from t (any number of points, any spacing:
+  :func:`lat_planner.timer_cycle.resample_longitudinal_plan`), else a
+  constant-acceleration profile from the odometry speed and a fresh ``accel``
+  (``accel``), else constant speed (``constant_speed``); the status says which;
+* the state at the odometry stamp is advanced to t by eq. 1 with the previous
+  plan's kappa_ddot (0 without one); the trajectory is stamped t;
+* an input stamped more than ``max_future_stamp`` ahead of the clock, or older than
+  the odometry history, is refused with the reason.
+
+Statuses: every cycle (planned or not) gets one ``DiagnosticArray`` status on
+``~/cycle_status`` (the stamp, the reason a cycle was skipped, or solve time, QP
+iterations, the sources and ``cycle_time_s``, the whole cycle); ``/diagnostics``
+gets a summary about once a second, named after the node's fully qualified name
+(levels: :mod:`lat_planner.cycle_diagnostics`).
+
+Bad input of any kind (bytes that do not decode, NaN, a wrong horizon, a lane that
+cannot be read or has more than ``max_lane_points`` poses) or a QP that is not
+solved: no plan for that cycle, a status naming topic, stamp and reason, a throttled
+warning; the node keeps running. An unknown parameter given at start (``-p`` or a
+params file) is refused in one line naming it.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import fields
 from typing import Any, NoReturn
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import AccelWithCovarianceStamped
-from nav_msgs.msg import Odometry, Path
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -54,14 +83,16 @@ from rcl_interfaces.msg import (
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from trajectory_msgs.msg import JointTrajectory
 
 from lat_planner.active_set_solver import make_solver
+from lat_planner.cycle_diagnostics import CycleWindow
 from lat_planner.errors import ParameterError, PlannerError, QPSolveError
 from lat_planner.frenet_state import (
     Acceleration,
+    InputError,
+    LongitudinalPlan,
     PreviousPlan,
+    VehicleMotion,
     curvature_rate,
     planning_problem,
     vehicle_on_lane,
@@ -70,10 +101,12 @@ from lat_planner.mpc import Plan, plan_step, plan_step_structured
 from lat_planner.planner_parameters import (
     PARAMETER_SPECS,
     SOLVERS,
+    STARTUP_SPECS,
     PlannerParameters,
+    StartupParameters,
     ros_bound_value,
 )
-from lat_planner.ros.runtime import EXECUTORS, make_executor
+from lat_planner.ros.runtime import EXECUTORS, make_executor, message_class, topic_qos
 from lat_planner.ros.topics import (
     CdrReader,
     CdrWriter,
@@ -82,31 +115,47 @@ from lat_planner.ros.topics import (
     decode_lane_model,
     decode_longitudinal_plan,
     decode_odometry,
+    decode_plan_points,
     planned_path_geometry,
     stamp_to_ns,
 )
 from lat_planner.stamps_and_frames import NS_PER_S, stamp_text
+from lat_planner.timer_cycle import (
+    OdometryHistory,
+    advance_motion,
+    constant_acceleration_plan,
+    lane_in_odom_frame,
+    resample_longitudinal_plan,
+)
+from lat_planner.topic_table import (
+    ACCEL,
+    CYCLE_STATUS,
+    DIAGNOSTICS,
+    INPUTS,
+    LANE_MODEL,
+    LONGITUDINAL_PLAN,
+    ODOM,
+    PATH,
+    TRAJECTORY,
+    CycleMode,
+    Topic,
+)
 from lat_planner.weights import STATE_WEIGHT_NAMES, PlannerWeights
 
 NODE_NAME = "lat_planner"
 WARN_THROTTLE_S = 2.0
 MAX_PENDING_STAMPS = 32
 MAX_LANES = 16
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# Input topics (relative, remappable) and the message type each carries.
-INPUTS: dict[str, tuple[type, str]] = {
-    "odom": (Odometry, "nav_msgs/msg/Odometry"),
-    "lane_model": (Path, "nav_msgs/msg/Path"),
-    "longitudinal_plan": (JointTrajectory, "trajectory_msgs/msg/JointTrajectory"),
-    "accel": (AccelWithCovarianceStamped, "geometry_msgs/msg/AccelWithCovarianceStamped"),
-}
-TRAJECTORY_TOPIC = "~/trajectory"
-PATH_TOPIC = "~/path"
-DIAGNOSTICS_TOPIC = "/diagnostics"
-STARTUP_PARAMETERS = ("qp_solver", "publish_path", "wait_for_accel", "max_lane_age")
+SUMMARY_PERIOD_S = 1.0  # the /diagnostics summary
+STARTUP_PARAMETERS = tuple(f.name for f in fields(StartupParameters))
 BOUNDS = ("u_min", "u_max")
+# Declared by rclpy itself for every node: not unknown when given.
+RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 # The EventsExecutor spins in slices this long, checking for shutdown in between.
 SPIN_SLICE_S = 0.2
+# Where a cycle's lane came from (the status's lane_source).
+LANE_IN_ODOM = "odom_frame"
+LANE_MOVED = "vehicle_frame"
 
 
 def _descriptor(name: str) -> ParameterDescriptor:
@@ -163,8 +212,52 @@ def _weight_type_error(parameter: Parameter) -> str:
     )
 
 
+_STARTUP_DESCRIPTIONS = {
+    "qp_solver": "QP solver: osqp (OSQP + exact active-set step, the paper's solver and the "
+    "offline reference evaluator's; default), riccati (Riccati recursion with an exact active "
+    "set, lat_planner.structured_qp, the fast evaluator's) or active_set (exact active-set "
+    "step from the clipped unconstrained plan); the same plans to 1e-9",
+    "publish_path": "publish ~/path for viewers",
+    "wait_for_accel": "lockstep: plan a stamp only once accel stamped the same has arrived too "
+    "(deterministic kappa_dot in lock-step replays)",
+    "cycle_mode": "lockstep (default: plan a stamp once its inputs with that stamp arrived; "
+    "replays) or timer (plan every sample_time on the node clock from the newest fresh "
+    "inputs; a vehicle)",
+}
+
+
+def _startup_descriptor(name: str) -> ParameterDescriptor:
+    """The descriptor of a start-up setting (:class:`StartupParameters`)."""
+    if name == "qp_solver":
+        return ParameterDescriptor(
+            description=_STARTUP_DESCRIPTIONS[name],
+            additional_constraints=f"one of {', '.join(SOLVERS)}",
+        )
+    if name == "cycle_mode":
+        return ParameterDescriptor(
+            description=_STARTUP_DESCRIPTIONS[name],
+            additional_constraints=f"one of {', '.join(m.value for m in CycleMode)}",
+        )
+    if name not in STARTUP_SPECS:
+        return ParameterDescriptor(description=_STARTUP_DESCRIPTIONS[name])
+    spec = STARTUP_SPECS[name]
+    default = next(f.default for f in fields(StartupParameters) if f.name == name)
+    description = f"{spec.description} (default {default})"
+    if isinstance(spec.low, int) and isinstance(spec.high, int):
+        return ParameterDescriptor(
+            description=description,
+            integer_range=[IntegerRange(from_value=spec.low, to_value=spec.high, step=1)],
+        )
+    return ParameterDescriptor(
+        description=description,
+        floating_point_range=[
+            FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)
+        ],
+    )
+
+
 class _Pending:
-    """The inputs of one stamp that have arrived so far."""
+    """The inputs of one stamp that have arrived so far (lock-step mode)."""
 
     __slots__ = ("accel", "odom", "on_lane", "plan")
 
@@ -176,8 +269,17 @@ class _Pending:
         self.on_lane: Any = None
 
 
+class _SkipError(PlannerError):
+    """A cycle planned nothing: ``reason`` is the short key the summary counts."""
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
 class PlannerNode(Node):
-    """Plans at every complete set of inputs; parameters swap whole between cycles."""
+    """Plans at every complete set of inputs (lockstep) or every Ts (timer); parameters
+    swap whole between cycles."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
@@ -186,39 +288,14 @@ class PlannerNode(Node):
             defaults[name] = ros_bound_value(defaults[name])
         for f in fields(PlannerParameters):
             self.declare_parameter(f.name, defaults[f.name], _descriptor(f.name))
-        self.declare_parameter(
-            "qp_solver",
-            "osqp",
-            ParameterDescriptor(
-                description="QP solver: osqp (OSQP + exact active-set step, the paper's solver "
-                "and the offline reference evaluator's; default), riccati (Riccati recursion "
-                "with an exact active set, lat_planner.structured_qp, the fast evaluator's) or "
-                "active_set (exact active-set step from the clipped unconstrained plan); the "
-                "same plans to 1e-9",
-                additional_constraints=f"one of {', '.join(SOLVERS)}",
-            ),
-        )
-        self.declare_parameter(
-            "publish_path",
-            True,
-            ParameterDescriptor(description="publish ~/path for viewers"),
-        )
-        self.declare_parameter(
-            "wait_for_accel",
-            False,
-            ParameterDescriptor(
-                description="plan a stamp only once accel stamped the same has arrived too "
-                "(deterministic kappa_dot in lock-step replays)",
-            ),
-        )
-        self.declare_parameter(
-            "max_lane_age",
-            0.5,
-            ParameterDescriptor(
-                description="oldest lane estimate used, s before the cycle's stamp",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)],
-            ),
-        )
+        for f in fields(StartupParameters):
+            self.declare_parameter(f.name, f.default, _startup_descriptor(f.name))
+        unknown = sorted(set(self._parameter_overrides) - set(self._parameters) - RCLPY_PARAMETERS)
+        if unknown:
+            raise ParameterError(
+                f"unknown parameter(s) {', '.join(unknown)} (from -p or the params file); "
+                "`planner --ros-args --help` and config/planner.yaml list the known ones"
+            )
         for name in STATE_WEIGHT_NAMES:
             reason = _weight_type_error(self.get_parameter(name))
             if reason:
@@ -229,20 +306,21 @@ class PlannerNode(Node):
             parameters,
             parameters.cost_function_parameters(),
         )
-        solver_name = str(self.get_parameter("qp_solver").value)
-        if solver_name not in SOLVERS:
-            raise ParameterError(
-                f"qp_solver must be one of {', '.join(SOLVERS)}, got {solver_name!r}"
-            )
-        self._structured = solver_name == "riccati"
-        self._solver = None if self._structured else make_solver(solver_name)
-        self._publish_path = bool(self.get_parameter("publish_path").value)
-        self._wait_for_accel = bool(self.get_parameter("wait_for_accel").value)
-        self._max_lane_age_ns = round(float(self.get_parameter("max_lane_age").value) * NS_PER_S)
         # Start-up settings: fixed for the node's life, but not declared read-only, so that
         # loading a dump of the node's parameters (which holds them) succeeds; a set to
         # another value is rejected with the reason.
         self._startup = {name: self.get_parameter(name).value for name in STARTUP_PARAMETERS}
+        startup = StartupParameters(**self._startup)  # ParameterError naming a bad one
+        self.mode = CycleMode(startup.cycle_mode)
+        self._structured = startup.qp_solver == "riccati"
+        self._solver = None if self._structured else make_solver(startup.qp_solver)
+        self._publish_path = startup.publish_path
+        self._wait_for_accel = startup.wait_for_accel
+        self._max_lane_points = startup.max_lane_points
+        self._max_lane_age_ns = round(startup.max_lane_age * NS_PER_S)
+        self._max_odom_age_ns = round(startup.max_odom_age * NS_PER_S)
+        self._max_plan_age_ns = round(startup.max_plan_age * NS_PER_S)
+        self._max_future_ns = round(startup.max_future_stamp * NS_PER_S)
         # No bound is reported as +-NO_BOUND, never inf (which `ros2 param load` cannot read
         # back): normalise what the params file declared, and every later set.
         self.set_parameters(self._finite_bounds([self.get_parameter(n) for n in BOUNDS]))
@@ -253,22 +331,42 @@ class PlannerNode(Node):
         self._lanes: list[LaneEstimate] = []  # in order of arrival
         self._previous: PreviousPlan | None = None
         self.cycles = 0
+        # Timer mode: the newest of each input, and a short odometry history.
+        self._history = OdometryHistory(startup.odom_history)
+        self._odom_frames: tuple[str, str] = ("", "")  # header.frame_id, child_frame_id
+        self._newest: dict[str, Any] = {}  # topic name -> decoded value (timer mode)
+        self._lane_in_odom: tuple[LaneEstimate, Any] | None = None  # a moved lane, kept
+        self._window = CycleWindow(self._now_ns())
         # Inputs decoded and outputs serialized with rosbags (lat_planner.ros.topics):
         # bytes both ways, no rclpy message objects on the planning path.
-        self._readers = {t: CdrReader(m, n) for t, (m, n) in INPUTS.items()}
+        self._readers = {t.name: CdrReader(message_class(t), t.type_name) for t in INPUTS}
         self._writer = CdrWriter()
-        self._trajectory_pub = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, QOS)
-        self._path_pub = self.create_publisher(Path, PATH_TOPIC, QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS)
+        self._trajectory_pub = self._publisher(TRAJECTORY)
+        self._path_pub = self._publisher(PATH)
+        self._status_pub = self._publisher(CYCLE_STATUS)
+        self._diagnostics_pub = self._publisher(DIAGNOSTICS)
         self._status_name = self.get_fully_qualified_name()
-        for topic, (msg_type, type_name) in INPUTS.items():
+        for topic in INPUTS:
             self.create_subscription(
-                msg_type,
-                topic,
-                lambda data, t=topic, n=type_name: self._on_raw(t, n, data),
-                QOS,
+                message_class(topic),
+                topic.name,
+                lambda data, t=topic: self._on_raw(t, data),
+                topic_qos(topic, self.mode),
                 raw=True,
             )
+        self._timer_period = parameters.sample_time
+        self._timer = (
+            self.create_timer(self._timer_period, self._timer_cycle)
+            if self.mode is CycleMode.TIMER
+            else None
+        )
+        self._summary_timer = self.create_timer(SUMMARY_PERIOD_S, self._publish_summary)
+
+    def _publisher(self, topic: Topic) -> Any:
+        return self.create_publisher(message_class(topic), topic.name, topic_qos(topic, self.mode))
+
+    def _now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
 
     @property
     def parameters(self) -> PlannerParameters:
@@ -315,34 +413,38 @@ class PlannerNode(Node):
     def _warn(self, message: str) -> None:
         self.get_logger().warning(message, throttle_duration_sec=WARN_THROTTLE_S)
 
-    def _topic_name(self, topic: str) -> str:
-        return self.resolve_topic_name(topic)
+    def _topic_name(self, topic: Topic) -> str:
+        return self.resolve_topic_name(topic.name)
 
-    def _on_raw(self, topic: str, type_name: str, data: bytes) -> None:
+    def _on_raw(self, topic: Topic, data: bytes) -> None:
         # Every input arrives as bytes and is decoded here, so that bytes that
-        # are not a valid message cost a diagnostics status, not the process
-        # (rclpy raises out of the executor for a typed subscription).
-        # rosbags' CDR deserialiser is several times faster than rclpy's
-        # message objects, with the same field values (CdrReader: rclpy's decoder
-        # reads what rosbags refuses).
+        # are not a valid message cost a status, not the process (rclpy raises out
+        # of the executor for a typed subscription). rosbags' CDR deserialiser is
+        # several times faster than rclpy's message objects, with the same field
+        # values (CdrReader: rclpy's decoder reads what rosbags refuses).
+        self._window.add_arrival(topic.name)
         try:
-            msg: Any = self._readers[topic](data)
+            msg: Any = self._readers[topic.name](data)
         except Exception as err:  # any bytes at all: report, never die on input
             self._report_failure(
                 0,
+                "bad_input",
                 f"{self._topic_name(topic)}: {len(data)} bytes that are not a "
-                f"{type_name} ({type(err).__name__}); ignored",
+                f"{topic.type_name} ({type(err).__name__}); ignored",
             )
             return
         try:
-            self._on_input(topic, msg)
+            if self.mode is CycleMode.TIMER:
+                self._on_input_timer(topic, msg)
+            else:
+                self._on_input(topic, msg)
         except PlannerError as err:
-            self._report_failure(_stamp_or_zero(msg), f"bad input, no plan: {err}")
+            self._report_failure(_stamp_or_zero(msg), "bad_input", f"bad input, no plan: {err}")
 
-    def _on_input(self, topic: str, msg: Any) -> None:
+    def _on_input(self, topic: Topic, msg: Any) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        if topic == "lane_model":
-            lane = decode_lane_model(msg, self._topic_name(topic))
+        if topic is LANE_MODEL:
+            lane = decode_lane_model(msg, self._topic_name(topic), self._max_lane_points)
             # The last MAX_LANES to arrive (not the newest by stamp: a new replay may
             # start earlier in time, and must not be shadowed by the old one's lanes).
             self._lanes = [x for x in self._lanes if x.stamp_ns != lane.stamp_ns] + [lane]
@@ -354,31 +456,30 @@ class PlannerNode(Node):
             while len(self._pending) > MAX_PENDING_STAMPS:
                 oldest = next(iter(self._pending))
                 self._drop_incomplete(oldest, f"more than {MAX_PENDING_STAMPS} incomplete stamps")
-        if topic == "odom":
+        if topic is ODOM:
             slot.odom = msg
             slot.on_lane = None
-        elif topic == "longitudinal_plan":
+        elif topic is LONGITUDINAL_PLAN:
             slot.plan = msg
         else:
             slot.accel = msg
         if slot.odom is None or slot.plan is None or (self._wait_for_accel and slot.accel is None):
-            if topic == "odom":
+            if topic is ODOM:
                 self._read_lane_ahead(stamp_ns, slot)
             return
         del self._pending[stamp_ns]
         for older in [s for s in self._pending if s < stamp_ns]:
             self._drop_incomplete(older, f"stale: stamp {stamp_text(stamp_ns)} completed first")
-        self._cycle(stamp_ns, slot)
+        self._cycle(stamp_ns, slot, time.perf_counter())
 
     def _drop_incomplete(self, stamp_ns: int, why: str) -> None:
         slot = self._pending.pop(stamp_ns)
-        missing = [
-            t for t, m in (("odom", slot.odom), ("longitudinal_plan", slot.plan)) if m is None
-        ]
+        missing = [t for t, m in ((ODOM, slot.odom), (LONGITUDINAL_PLAN, slot.plan)) if m is None]
         if self._wait_for_accel and slot.accel is None:
-            missing.append("accel")
+            missing.append(ACCEL)
         self._report_failure(
             stamp_ns,
+            "incomplete",
             f"inputs at stamp {stamp_text(stamp_ns)} incomplete "
             f"(missing {', '.join(self._topic_name(t) for t in missing)}; {why}); no plan",
         )
@@ -395,7 +496,7 @@ class PlannerNode(Node):
         ):
             return
         try:
-            motion = decode_odometry(slot.odom, self._topic_name("odom"))
+            motion = decode_odometry(slot.odom, self._topic_name(ODOM))
             slot.on_lane = (lane, motion, vehicle_on_lane(motion, lane.points_xy))
         except PlannerError:
             pass
@@ -404,9 +505,9 @@ class PlannerNode(Node):
         usable = [x for x in self._lanes if x.stamp_ns <= stamp_ns]
         return max(usable, key=lambda x: x.stamp_ns) if usable else None
 
-    # -- planning cycle --------------------------------------------------------
+    # -- lock-step planning cycle ------------------------------------------------
 
-    def _cycle(self, stamp_ns: int, slot: _Pending) -> None:
+    def _cycle(self, stamp_ns: int, slot: _Pending, started: float) -> None:
         parameters, cfp = self._active  # this cycle's parameters, whatever is set meanwhile
         lane = self._lane_for(stamp_ns)
         if lane is None or stamp_ns - lane.stamp_ns > self._max_lane_age_ns:
@@ -416,15 +517,20 @@ class PlannerNode(Node):
                 else f"newest lane estimate is {(stamp_ns - lane.stamp_ns) / NS_PER_S:.3f} s old"
             )
             self._report_failure(
-                stamp_ns, f"stamp {stamp_text(stamp_ns)}: {why} (max_lane_age); no plan"
+                stamp_ns,
+                "no_lane" if lane is None else "lane_stale",
+                f"stamp {stamp_text(stamp_ns)}: {why} (max_lane_age); no plan",
+                started,
             )
             return
         odom_frame = str(slot.odom.header.frame_id)
         if lane.frame_id != odom_frame:
             self._report_failure(
                 stamp_ns,
-                f"{self._topic_name('lane_model')} at stamp {stamp_text(lane.stamp_ns)} is in "
-                f"frame {lane.frame_id!r}, {self._topic_name('odom')} in {odom_frame!r}; no plan",
+                "lane_frame",
+                f"{self._topic_name(LANE_MODEL)} at stamp {stamp_text(lane.stamp_ns)} is in "
+                f"frame {lane.frame_id!r}, {self._topic_name(ODOM)} in {odom_frame!r}; no plan",
+                started,
             )
             return
         try:
@@ -432,15 +538,15 @@ class PlannerNode(Node):
             if ahead is not None and ahead[0] is lane:  # read when odom came (the same values)
                 motion, on_lane = ahead[1], ahead[2]
             else:
-                motion, on_lane = decode_odometry(slot.odom, self._topic_name("odom")), None
+                motion, on_lane = decode_odometry(slot.odom, self._topic_name(ODOM)), None
             plan_msg = decode_longitudinal_plan(
                 slot.plan,
                 parameters.horizon_steps,
                 parameters.sample_time,
-                self._topic_name("longitudinal_plan"),
+                self._topic_name(LONGITUDINAL_PLAN),
             )
             accel: Acceleration | None = (
-                decode_accel(slot.accel, self._topic_name("accel")) if slot.accel else None
+                decode_accel(slot.accel, self._topic_name(ACCEL)) if slot.accel else None
             )
             kappa_dot, source = curvature_rate(motion, accel, self._previous)
             step = planning_problem(
@@ -456,12 +562,37 @@ class PlannerNode(Node):
             )
             plan = self._solve(step.problem, cfp)
         except QPSolveError as err:
-            self._report_failure(stamp_ns, f"stamp {stamp_text(stamp_ns)}: {err}; no plan")
+            self._report_failure(
+                stamp_ns, "qp_failed", f"stamp {stamp_text(stamp_ns)}: {err}; no plan", started
+            )
             return
         except PlannerError as err:
-            self._report_failure(stamp_ns, f"stamp {stamp_text(stamp_ns)}: {err}; no plan")
+            self._report_failure(
+                stamp_ns, "bad_input", f"stamp {stamp_text(stamp_ns)}: {err}; no plan", started
+            )
             return
-        self._previous = PreviousPlan(stamp_ns, parameters.sample_time, plan.states[:, 3].copy())
+        self._publish_plan(
+            stamp_ns, parameters, step, plan_msg, plan, odom_frame, lane, started,
+            LONGITUDINAL_PLAN.name, LANE_IN_ODOM, [],
+        )  # fmt: skip
+
+    def _publish_plan(
+        self,
+        stamp_ns: int,
+        parameters: PlannerParameters,
+        step: Any,
+        plan_msg: LongitudinalPlan,
+        plan: Plan,
+        odom_frame: str,
+        lane: LaneEstimate,
+        started: float,
+        speed_source: str,
+        lane_source: str,
+        extra: list[tuple[str, str]],
+    ) -> None:
+        self._previous = PreviousPlan(
+            stamp_ns, parameters.sample_time, plan.states[:, 3].copy(), plan.inputs.copy()
+        )
         self._trajectory_pub.publish(
             self._writer.trajectory(stamp_ns, plan.states, plan.inputs, parameters.sample_time)
         )
@@ -470,7 +601,9 @@ class PlannerNode(Node):
             points, headings = planned_path_geometry(step, plan_msg, plan.states)
             self._path_pub.publish(self._writer.path(stamp_ns, points, headings, odom_frame))
         self.cycles += 1
-        self._publish_diagnostics(
+        cycle_s = time.perf_counter() - started
+        self._window.add_plan(plan.solve_time_s, cycle_s, speed_source, lane_source)
+        self._publish_status(
             stamp_ns,
             DiagnosticStatus.OK,
             plan.status,
@@ -480,6 +613,8 @@ class PlannerNode(Node):
                 ("curvature_rate_source", step.curvature_rate_source.value),
                 ("lane_stamp", stamp_text(lane.stamp_ns)),
                 ("lateral_offset_m", repr(step.foot.offset_m)),
+                ("cycle_time_s", repr(cycle_s)),
+                *extra,
             ],
         )
 
@@ -488,16 +623,163 @@ class PlannerNode(Node):
             return plan_step_structured(problem, cfp)
         return plan_step(problem, cfp, self._solver)
 
-    # -- diagnostics -------------------------------------------------------------
+    # -- timer mode --------------------------------------------------------------
 
-    def _report_failure(self, stamp_ns: int, message: str) -> None:
+    def _on_input_timer(self, topic: Topic, msg: Any) -> None:
+        """Keep the newest of each input (decoded: a bad one is refused as it arrives)."""
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        where = f"{self._topic_name(topic)} at stamp {stamp_text(stamp_ns)}"
+        now_ns = self._now_ns()
+        if stamp_ns - now_ns > self._max_future_ns:
+            raise InputError(
+                f"{where} is {(stamp_ns - now_ns) / NS_PER_S:.3f} s ahead of the node clock "
+                "(max_future_stamp); ignored"
+            )
+        newest = self._history.newest
+        if newest is not None and newest.stamp_ns - stamp_ns > self._history.span_ns:
+            raise InputError(
+                f"{where} is older than the odometry history (odom_history, "
+                f"{self._history.span_ns / NS_PER_S:g} s before {stamp_text(newest.stamp_ns)}); "
+                "ignored"
+            )
+        if topic is ODOM:
+            motion = decode_odometry(msg, self._topic_name(topic))
+            if not self._history.add(motion):
+                raise InputError(f"{where} is not newer than the last odometry; ignored")
+            self._odom_frames = (str(msg.header.frame_id), str(msg.child_frame_id))
+        elif topic is LANE_MODEL:
+            self._newest[topic.name] = decode_lane_model(
+                msg, self._topic_name(topic), self._max_lane_points
+            )
+        elif topic is ACCEL:
+            self._newest[topic.name] = decode_accel(msg, self._topic_name(topic))
+        else:
+            self._newest[topic.name] = decode_plan_points(msg, self._topic_name(topic))
+
+    def _fresh(self, topic: Topic, now_ns: int, max_age_ns: int) -> Any:
+        value = self._newest.get(topic.name)
+        if value is None or now_ns - value.stamp_ns > max_age_ns:
+            return None
+        return value
+
+    def _timer_cycle(self) -> None:
+        started = time.perf_counter()
+        parameters, cfp = self._active
+        if parameters.sample_time != self._timer_period and self._timer is not None:
+            # sample_time set live: the next cycles come at the new period
+            self._timer.cancel()
+            self.destroy_timer(self._timer)
+            self._timer_period = parameters.sample_time
+            self._timer = self.create_timer(self._timer_period, self._timer_cycle)
+        now_ns = self._now_ns()
+        try:
+            self._plan_at(now_ns, parameters, cfp, started)
+        except _SkipError as skip:
+            self._report_failure(now_ns, skip.reason, f"{stamp_text(now_ns)}: {skip}", started)
+        except QPSolveError as err:
+            self._report_failure(
+                now_ns, "qp_failed", f"{stamp_text(now_ns)}: {err}; no plan", started
+            )
+        except PlannerError as err:
+            self._report_failure(
+                now_ns, "bad_input", f"{stamp_text(now_ns)}: {err}; no plan", started
+            )
+
+    def _lane_now(self, now_ns: int) -> tuple[LaneEstimate, Any, str]:
+        """The cycle's lane estimate, its points in ``odom`` and where they came from."""
+        lane: LaneEstimate | None = self._newest.get(LANE_MODEL.name)
+        name = self._topic_name(LANE_MODEL)
+        if lane is None:
+            raise _SkipError("no_lane", f"no {name} yet; no plan")
+        if now_ns - lane.stamp_ns > self._max_lane_age_ns:
+            raise _SkipError(
+                "lane_stale",
+                f"newest {name} is {(now_ns - lane.stamp_ns) / NS_PER_S:.3f} s old "
+                "(max_lane_age); no plan",
+            )
+        odom_frame, child_frame = self._odom_frames
+        if lane.frame_id == odom_frame:
+            return lane, lane.points_xy, LANE_IN_ODOM
+        if lane.frame_id != child_frame:
+            raise _SkipError(
+                "lane_frame",
+                f"{name} at stamp {stamp_text(lane.stamp_ns)} is in frame {lane.frame_id!r}, "
+                f"neither {odom_frame!r} nor {child_frame!r} ({self._topic_name(ODOM)}'s frame "
+                "and child frame); no plan",
+            )
+        kept = self._lane_in_odom
+        if kept is not None and kept[0] is lane:
+            return lane, kept[1], LANE_MOVED
+        try:
+            points = lane_in_odom_frame(lane.points_xy, lane.stamp_ns, self._history)
+        except InputError as err:
+            message = f"{name} at stamp {stamp_text(lane.stamp_ns)}: {err}"
+            raise _SkipError("lane_no_pose", message) from err
+        self._lane_in_odom = (lane, points)
+        return lane, points, LANE_MOVED
+
+    def _plan_at(
+        self, now_ns: int, parameters: PlannerParameters, cfp: PlannerWeights, started: float
+    ) -> None:
+        odom = self._history.newest
+        odom_name = self._topic_name(ODOM)
+        if odom is None:
+            raise _SkipError("no_odom", f"no {odom_name} yet; no plan")
+        if now_ns - odom.stamp_ns > self._max_odom_age_ns:
+            raise _SkipError(
+                "odom_stale",
+                f"newest {odom_name} is {(now_ns - odom.stamp_ns) / NS_PER_S:.3f} s old "
+                "(max_odom_age); no plan",
+            )
+        lane, lane_points, lane_source = self._lane_now(now_ns)
+        n, ts = parameters.horizon_steps, parameters.sample_time
+        accel: Acceleration | None = self._fresh(ACCEL, now_ns, self._max_odom_age_ns)
+        planned = self._fresh(LONGITUDINAL_PLAN, now_ns, self._max_plan_age_ns)
+        if planned is not None:
+            profile = resample_longitudinal_plan(
+                planned.stamp_ns, planned.offsets_s, planned.arc_length_m, planned.speed_mps,
+                now_ns, n, ts, f"{self._topic_name(LONGITUDINAL_PLAN)} at stamp "
+                f"{stamp_text(planned.stamp_ns)}",
+            )  # fmt: skip
+            speed_source = LONGITUDINAL_PLAN.name
+        else:
+            a = accel.longitudinal_mps2 if accel is not None else 0.0
+            profile = constant_acceleration_plan(now_ns, odom.speed_mps, a, n, ts)
+            speed_source = ACCEL.name if accel is not None else "constant_speed"
+        kappa_dot, source = curvature_rate(odom, accel, self._previous)
+        kappa_ddot = self._previous.curvature_accel_at(odom.stamp_ns) if self._previous else 0.0
+        advanced = advance_motion(odom, kappa_dot, kappa_ddot, now_ns)
+        motion: VehicleMotion = advanced.motion
+        step = planning_problem(
+            motion, lane_points, profile, advanced.curvature_rate, source, ts,
+            parameters.u_min, parameters.u_max,
+        )  # fmt: skip
+        plan = self._solve(step.problem, cfp)
+        self._publish_plan(
+            now_ns, parameters, step, profile, plan, self._odom_frames[0], lane, started,
+            speed_source, lane_source,
+            [
+                ("speed_source", speed_source),
+                ("lane_source", lane_source),
+                ("odom_stamp", stamp_text(odom.stamp_ns)),
+            ],
+        )  # fmt: skip
+
+    # -- statuses ----------------------------------------------------------------
+
+    def _report_failure(
+        self, stamp_ns: int, reason: str, message: str, started: float | None = None
+    ) -> None:
         self._warn(message)
-        self._publish_diagnostics(stamp_ns, DiagnosticStatus.ERROR, message, [])
+        if started is not None:  # a cycle, not an input refused as it arrived
+            self._window.add_skip(reason, time.perf_counter() - started)
+        self._publish_status(stamp_ns, DiagnosticStatus.ERROR, message, [("reason", reason)])
 
-    def _publish_diagnostics(
+    def _publish_status(
         self, stamp_ns: int, level: bytes, message: str, values: list[tuple[str, str]]
     ) -> None:
-        self._diagnostics_pub.publish(
+        """One cycle's status on ``~/cycle_status``."""
+        self._status_pub.publish(
             self._writer.diagnostics(
                 stamp_ns,
                 level,
@@ -505,6 +787,30 @@ class PlannerNode(Node):
                 message,
                 [("stamp", stamp_text(stamp_ns)), *values],
             )
+        )
+
+    def _input_ages(self, now_ns: int) -> dict[str, float]:
+        stamps: dict[str, int] = {}
+        if self.mode is CycleMode.TIMER:
+            newest = self._history.newest
+            if newest is not None:
+                stamps[ODOM.name] = newest.stamp_ns
+            stamps.update({t: v.stamp_ns for t, v in self._newest.items()})
+        return {t: (now_ns - s) / NS_PER_S for t, s in stamps.items()}
+
+    def _publish_summary(self) -> None:
+        """The window's summary on ``/diagnostics`` (about once a second)."""
+        now_ns = self._now_ns()
+        window, self._window = self._window, CycleWindow(now_ns)
+        timer = self.mode is CycleMode.TIMER
+        required = tuple(t.name for t in INPUTS if t.required) if timer else ()
+        level, message, values = window.summary(
+            now_ns, self._active[0].sample_time, required, self._input_ages(now_ns),
+            idle_is_ok=not timer,
+        )  # fmt: skip
+        values = [("cycle_mode", self.mode.value), *values]
+        self._diagnostics_pub.publish(
+            self._writer.diagnostics(now_ns, int(level), self._status_name, message, values)
         )
 
 

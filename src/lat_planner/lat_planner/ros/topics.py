@@ -81,6 +81,7 @@ from lat_planner.stamps_and_frames import (
     yaw_quaternion,
 )
 from lat_planner.stamps_and_frames import quaternion_yaw as planar_yaw
+from lat_planner.topic_table import ACCEL, LANE_MODEL, LONGITUDINAL_PLAN, ODOM
 
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
@@ -132,7 +133,7 @@ def _unit_yaw(topic: str, stamp_ns: int, what: str, q: Any) -> float:
 # -- decoding (planner side) -------------------------------------------------
 
 
-def decode_odometry(msg: Any, topic: str = "odom") -> VehicleMotion:
+def decode_odometry(msg: Any, topic: str = ODOM.name) -> VehicleMotion:
     """The vehicle's pose in ``odom`` and its speed and yaw rate; InputError if unusable."""
     stamp_ns = stamp_to_ns(msg.header.stamp)
     pose, twist = msg.pose.pose, msg.twist.twist
@@ -162,10 +163,18 @@ class LaneEstimate(NamedTuple):
     points_xy: NDArray[np.float64]  # (P, 2)
 
 
-def decode_lane_model(msg: Any, topic: str = "lane_model") -> LaneEstimate:
-    """The positions of a lane path (``rclpy`` or rosbags message); InputError if unusable."""
+def decode_lane_model(
+    msg: Any, topic: str = LANE_MODEL.name, max_points: int | None = None
+) -> LaneEstimate:
+    """The positions of a lane path (``rclpy`` or rosbags message); InputError if unusable,
+    or if it has more than ``max_points`` poses (checked before any is read: the work
+    of a cycle stays bounded)."""
     stamp_ns = stamp_to_ns(msg.header.stamp)
     poses = msg.poses
+    if max_points is not None and len(poses) > max_points:
+        raise _fail(
+            topic, stamp_ns, f"has {len(poses)} poses, more than max_lane_points = {max_points}"
+        )
     if len(poses) < 2:
         raise _fail(topic, stamp_ns, f"has {len(poses)} poses, a lane needs several")
     points = np.array([(p.pose.position.x, p.pose.position.y) for p in poses], dtype=np.float64)
@@ -176,7 +185,7 @@ def decode_lane_model(msg: Any, topic: str = "lane_model") -> LaneEstimate:
 
 
 def decode_longitudinal_plan(
-    msg: Any, horizon_steps: int, sample_time_s: float, topic: str = "longitudinal_plan"
+    msg: Any, horizon_steps: int, sample_time_s: float, topic: str = LONGITUDINAL_PLAN.name
 ) -> LongitudinalPlan:
     """Arc lengths and speeds of the N+1 plan points; InputError unless N, Ts and joint fit."""
     stamp_ns = stamp_to_ns(msg.header.stamp)
@@ -214,7 +223,39 @@ def decode_longitudinal_plan(
     return plan
 
 
-def decode_accel(msg: Any, topic: str = "accel") -> Acceleration:
+class PlanPoints(NamedTuple):
+    """A longitudinal plan of any number of points as it came (timer mode resamples it:
+    :func:`lat_planner.timer_cycle.resample_longitudinal_plan`)."""
+
+    stamp_ns: int
+    offsets_s: NDArray[np.float64]  # time_from_start of each point, s
+    arc_length_m: NDArray[np.float64]
+    speed_mps: NDArray[np.float64]
+
+
+def decode_plan_points(msg: Any, topic: str = LONGITUDINAL_PLAN.name) -> PlanPoints:
+    """The points of a ``longitudinal_plan`` whatever their number and spacing; InputError
+    unless the joint is ``arc_length`` and each point has one position and one velocity
+    (the resampling checks the rest)."""
+    stamp_ns = stamp_to_ns(msg.header.stamp)
+    if list(msg.joint_names) != [ARC_LENGTH_JOINT]:
+        raise _fail(
+            topic,
+            stamp_ns,
+            f"joint_names must be ['{ARC_LENGTH_JOINT}'], got {list(msg.joint_names)}",
+        )
+    count = len(msg.points)
+    offsets, arc, speed = np.empty(count), np.empty(count), np.empty(count)
+    for i, point in enumerate(msg.points):
+        if len(point.positions) != 1 or len(point.velocities) != 1:
+            raise _fail(topic, stamp_ns, f"point {i} needs one position and one velocity")
+        offsets[i] = join_ns(point.time_from_start.sec, point.time_from_start.nanosec) / 1e9
+        arc[i] = point.positions[0]
+        speed[i] = point.velocities[0]
+    return PlanPoints(stamp_ns, offsets, arc, speed)
+
+
+def decode_accel(msg: Any, topic: str = ACCEL.name) -> Acceleration:
     """Longitudinal and yaw acceleration; InputError if not finite."""
     stamp_ns = stamp_to_ns(msg.header.stamp)
     accel = msg.accel.accel
@@ -389,10 +430,10 @@ def decode_trajectory(msg: Any, topic: str = "trajectory") -> DecodedTrajectory:
 _TYPES = CDR_TYPESTORE.types
 _EMPTY = np.empty(0)
 TYPE_NAMES = {
-    Odometry: "nav_msgs/msg/Odometry",
-    AccelWithCovarianceStamped: "geometry_msgs/msg/AccelWithCovarianceStamped",
-    JointTrajectory: "trajectory_msgs/msg/JointTrajectory",
-    Path: "nav_msgs/msg/Path",
+    Odometry: ODOM.type_name,
+    AccelWithCovarianceStamped: ACCEL.type_name,
+    JointTrajectory: LONGITUDINAL_PLAN.type_name,
+    Path: LANE_MODEL.type_name,
 }
 
 

@@ -40,6 +40,14 @@ from pathlib import Path
 from typing import Any
 
 from lat_planner.planner_parameters import SOLVERS, PlannerParameters, parameters_yaml
+from lat_planner.topic_table import (
+    ACCEL,
+    CYCLE_STATUS,
+    LANE_MODEL,
+    LONGITUDINAL_PLAN,
+    ODOM,
+    TRAJECTORY,
+)
 
 from lat_sim.bench.evaluators import SET_A, cpu_model
 from lat_sim.data.inputs import load_drive_sections
@@ -210,8 +218,9 @@ def _patch_sim(stages: Stages) -> None:
     stages.patch(sim_node.SimNode, "plan", "step (plan)")
     stages.patch(sim_node.SimNode, "_publish_step", "publish step")
     stages.patch(sim_node, "vehicle_inputs", "vehicle_inputs")
-    for name in ("odometry", "accel", "longitudinal_plan", "path"):
-        stages.patch(topics.CdrWriter, name, f"serialise {name}")
+    writer = topics.CdrWriter
+    for method in (writer.odometry, writer.accel, writer.longitudinal_plan, writer.path):
+        stages.patch(writer, method.__name__, f"serialise {method.__name__}")
     stages.patch(Publisher, "publish", "publish (rclpy, DDS write)")
     stages.patch(sim_node.SimNode, "spin_once", "spin_once (wait + callbacks)")
     stages.patch(sim_node.SimNode, "_on_raw_trajectory", "callback trajectory")
@@ -400,17 +409,15 @@ def print_stages(figures: dict[str, Any], label: str) -> None:
 
 # -- the rclpy floor: a ping-pong of the same message types ----------------------
 
+# The planner's inputs (the topic table's names and types) one way, its trajectory and
+# cycle status the other (names without the planner's "~/": the echo is not the planner).
 _FLOOR_TYPES = {
-    "lane_model": "nav_msgs/msg/Path",
-    "accel": "geometry_msgs/msg/AccelWithCovarianceStamped",
-    "odom": "nav_msgs/msg/Odometry",
-    "longitudinal_plan": "trajectory_msgs/msg/JointTrajectory",
-    "trajectory": "trajectory_msgs/msg/JointTrajectory",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    **{t.name: t.type_name for t in (LANE_MODEL, ODOM, ACCEL, LONGITUDINAL_PLAN)},
+    **{t.name[2:]: t.type_name for t in (TRAJECTORY, CYCLE_STATUS)},
 }
 _FLOOR_OUT = {
-    "sim": ("lane_model", "odom", "accel", "longitudinal_plan"),
-    "echo": ("trajectory", "/diagnostics"),
+    "sim": (LANE_MODEL.name, ODOM.name, ACCEL.name, LONGITUDINAL_PLAN.name),
+    "echo": (TRAJECTORY.name[2:], CYCLE_STATUS.name[2:]),
 }
 FLOOR_LANE_POINTS = 51  # the comma bag's lane estimates: 51 points on average, one per step
 
@@ -427,7 +434,7 @@ def _floor_messages(horizon: int = 30) -> dict[str, tuple[Any, bytes, Any]]:
     rng = np.random.default_rng(0)
     stamp = 1_533_214_408_547_498_000
     values = [("stamp", "1533214408.547498000"), ("solve_time_s", "0.000123")]
-    values += [("iterations", "7"), ("curvature_rate_source", "accel")]
+    values += [("iterations", "7"), ("curvature_rate_source", ACCEL.name)]
     values += [("lane_stamp", "1533214408.497498000"), ("lateral_offset_m", "0.0123")]
     writer = topics.CdrWriter()
     plan_s = np.cumsum(np.full(horizon + 1, 2.5))
@@ -435,23 +442,24 @@ def _floor_messages(horizon: int = 30) -> dict[str, tuple[Any, bytes, Any]]:
     motion = VehicleMotion(stamp, 1.0, 2.0, 0.3, 25.0, 0.01)
     lane_x = np.arange(FLOOR_LANE_POINTS) * 2.0
     lane = np.column_stack([lane_x, 1e-3 * lane_x**2])
+    trajectory, status = _FLOOR_OUT["echo"]
     data = {
-        "lane_model": writer.path(stamp, lane, np.arctan(2e-3 * lane_x)),
-        "accel": writer.accel(stamp, Acceleration(stamp, 0.1, 0.01)),
-        "odom": writer.odometry(stamp, motion),
-        "longitudinal_plan": writer.longitudinal_plan(
+        LANE_MODEL.name: writer.path(stamp, lane, np.arctan(2e-3 * lane_x)),
+        ACCEL.name: writer.accel(stamp, Acceleration(stamp, 0.1, 0.01)),
+        ODOM.name: writer.odometry(stamp, motion),
+        LONGITUDINAL_PLAN.name: writer.longitudinal_plan(
             stamp, plan_s, np.full(horizon + 1, 25.0), 0.1
         ),
-        "trajectory": writer.trajectory(stamp, states, inputs, 0.1),
-        "/diagnostics": writer.diagnostics(stamp, 0, "/lat_planner", "solved", values),
+        trajectory: writer.trajectory(stamp, states, inputs, 0.1),
+        status: writer.diagnostics(stamp, 0, "/lat_planner", "solved", values),
     }
     types = {
-        "lane_model": topics.Path,
-        "accel": topics.AccelWithCovarianceStamped,
-        "odom": topics.Odometry,
-        "longitudinal_plan": topics.JointTrajectory,
-        "trajectory": topics.JointTrajectory,
-        "/diagnostics": DiagnosticArray,
+        LANE_MODEL.name: topics.Path,
+        ACCEL.name: topics.AccelWithCovarianceStamped,
+        ODOM.name: topics.Odometry,
+        LONGITUDINAL_PLAN.name: topics.JointTrajectory,
+        trajectory: topics.JointTrajectory,
+        status: DiagnosticArray,
     }
     return {
         t: (

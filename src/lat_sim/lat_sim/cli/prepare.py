@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from lat_planner.planner_parameters import PARAMETER_SPECS
+from lat_planner.topic_table import LANE_MODEL, ODOM
 
 from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
 from lat_sim.closed_loop.section import PreparedSection, save_section
@@ -72,8 +73,8 @@ def build_parser() -> OneLineArgumentParser:
     parser.add_argument("--max-section", type=finite_float, default=60.0, metavar="S")
     parser.add_argument("--u-min", type=float, default=-math.inf, help="kappa_ddot lower bound")
     parser.add_argument("--u-max", type=float, default=math.inf, help="kappa_ddot upper bound")
-    parser.add_argument("--odom-topic", default="/vehicle/odom")
-    parser.add_argument("--lane-topic", default="/lane_model")
+    parser.add_argument("--odom-topic", default=ODOM.raw_bag_name)
+    parser.add_argument("--lane-topic", default=LANE_MODEL.raw_bag_name)
     parser.add_argument("--frame", default="odom")
     parser.add_argument(
         "--overwrite",

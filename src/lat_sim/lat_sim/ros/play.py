@@ -6,7 +6,7 @@ unchanged), plus the ``longitudinal_plan`` a longitudinal planner would give
 (the recorded future speeds, integrated). One step every Ts of the drive: at
 grid time ``t_k`` the newest odometry message at or before ``t_k`` (stamp S)
 and every lane model up to S are published, then the plan stamped S, and the
-player waits for the planner's ``trajectory`` (or its ``/diagnostics`` status
+player waits for the planner's ``trajectory`` (or its ``~/cycle_status`` status
 saying why there is none) before the next step: lock-step, as fast as the
 planner answers, or paced by ``rate`` (1 = real time). The bag carries no
 ``accel``, so the planner takes kappa_dot from its previous plan.
@@ -27,6 +27,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from lat_planner.ros.topics import encode_longitudinal_plan
 from lat_planner.stamps_and_frames import NS_PER_S, stamp_text
+from lat_planner.topic_table import LANE_MODEL, LONGITUDINAL_PLAN, ODOM
 from numpy.typing import NDArray
 
 from lat_sim.data.bag_reader import read_raw_bag
@@ -119,15 +120,15 @@ class PlayNode(SimNode):
                 delay = start_wall + (stamp_ns - odom_ns[chosen[0]]) / NS_PER_S / rate
                 time.sleep(max(0.0, delay - time.monotonic()))
             while next_lane < lane_ns.size and lane_ns[next_lane] <= stamp_ns:
-                self._publish_raw("lane_model", int(lane_ns[next_lane]), lane_bytes[next_lane])
+                self._publish_raw(LANE_MODEL.name, int(lane_ns[next_lane]), lane_bytes[next_lane])
                 next_lane += 1
-            self._publish_raw("odom", stamp_ns, odom_bytes[j])
+            self._publish_raw(ODOM.name, stamp_ns, odom_bytes[j])
             if self.recorder is not None:
                 odom = drive.odometry
                 self.recorder.add_tf(stamp_ns, odom.x_m[j], odom.y_m[j], odom.yaw_rad[j])
             arc, speeds = planned_speeds(drive, stamp_ns, horizon_steps, sample_time_s)
             plan_msg = encode_longitudinal_plan(stamp_ns, arc, speeds, sample_time_s, plan_msg)
-            self._publish("longitudinal_plan", stamp_ns, plan_msg)
+            self._publish(LONGITUDINAL_PLAN.name, stamp_ns, plan_msg)
             where = f"{bag} at {stamp_text(stamp_ns)}"
             # The first step is sent again after 0.5 s while the connection is young.
             resend = None
@@ -136,9 +137,9 @@ class PlayNode(SimNode):
 
                 def resend(lanes=lanes, odom=odom_bytes[j], plan=plan_msg) -> None:
                     for data in lanes:
-                        self._pubs["lane_model"].publish(data)
-                    self._pubs["odom"].publish(odom)
-                    self._pubs["longitudinal_plan"].publish(plan)
+                        self._pubs[LANE_MODEL.name].publish(data)
+                    self._pubs[ODOM.name].publish(odom)
+                    self._pubs[LONGITUDINAL_PLAN.name].publish(plan)
 
             answer, status = self._wait_for(stamp_ns, timeout_s, where, resend)
             if answer is not None:

@@ -11,7 +11,7 @@ for each prepared section that carries its geometry
    ``v kappa`` (v = the planned speed of tau = 0), and ``accel`` such that
    ``(alpha - a kappa) / v`` is its kappa_dot;
 2. waits for the planner's ``trajectory`` stamped ``t_k`` and its
-   ``/diagnostics`` status (a timeout raises :class:`ReplayError` naming
+   ``~/cycle_status`` status (a timeout raises :class:`ReplayError` naming
    section, step and stamp: nothing hangs), and checks that the planner used
    this step's lane estimate and kappa_dot (else the replay would be silently
    wrong);
@@ -41,11 +41,16 @@ import numpy as np
 import rcl_interfaces.msg
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import AccelWithCovarianceStamped
 from lat_planner.errors import PlannerError
-from lat_planner.frenet_state import Acceleration, VehicleMotion
+from lat_planner.frenet_state import Acceleration, CurvatureRateSource, VehicleMotion
 from lat_planner.planner_parameters import PlannerParameters, bound_value
-from lat_planner.ros.runtime import CDR_TYPESTORE, make_executor
+from lat_planner.ros.runtime import (
+    CDR_TYPESTORE,
+    make_executor,
+    message_class,
+    qos_profile,
+    topic_qos,
+)
 from lat_planner.ros.topics import (
     BASE_FRAME,
     ODOM_FRAME,
@@ -56,14 +61,26 @@ from lat_planner.ros.topics import (
     stamp_to_ns,
 )
 from lat_planner.stamps_and_frames import quaternion_yaw, split_ns, stamp_text, yaw_quaternion
+from lat_planner.topic_table import (
+    ACCEL,
+    CYCLE_STATUS,
+    DIAGNOSTICS,
+    LANE_MODEL,
+    LONGITUDINAL_PLAN,
+    ODOM,
+    TRAJECTORY,
+    CycleMode,
+    planner_topic,
+)
+from lat_planner.topic_table import INPUTS as TABLE_INPUTS
+from lat_planner.topic_table import LATCHED as LATCHED_QOS
 from lat_planner.weights import DesiredCostFunctionParameters
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 from numpy.typing import NDArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory
 
@@ -72,23 +89,17 @@ from lat_sim.closed_loop.section import PreparedSection, SectionGeometry
 from lat_sim.closed_loop.simulation import ClosedLoopResult, run_closed_loop
 from lat_sim.errors import SimError
 
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
-# What the sim publishes (relative names: a namespace moves them all) and their types.
-OUTPUTS = {
-    "odom": "nav_msgs/msg/Odometry",
-    "accel": "geometry_msgs/msg/AccelWithCovarianceStamped",
-    "lane_model": "nav_msgs/msg/Path",
-    "longitudinal_plan": "trajectory_msgs/msg/JointTrajectory",
-}
+# Lock-step QoS (the topic table's): RELIABLE, so a replay loses nothing.
+QOS = topic_qos(TRAJECTORY, CycleMode.LOCKSTEP)
+LATCHED = qos_profile(LATCHED_QOS)
+# What the sim publishes (relative names: a namespace moves them all) and their types:
+# the planner's inputs, from the one topic table.
+OUTPUTS = {t.name: t.type_name for t in TABLE_INPUTS}
 INPUT_TOPICS = tuple(OUTPUTS)  # the planner's inputs
 PLANNER_NODE = "lat_planner"
-TRAJECTORY_MSGTYPE = "trajectory_msgs/msg/JointTrajectory"
-DIAGNOSTICS_MSGTYPE = "diagnostic_msgs/msg/DiagnosticArray"
+TRAJECTORY_MSGTYPE = TRAJECTORY.type_name
+DIAGNOSTICS_MSGTYPE = CYCLE_STATUS.type_name
 CENTRELINE_TOPIC = "~/centreline"
-DIAGNOSTICS_TOPIC = "/diagnostics"
 DEFAULT_TIMEOUT_S = 5.0
 STEP_ATTEMPTS = 3
 RESEND_AFTER_S = 2.0
@@ -227,25 +238,27 @@ class SimNode(Node):
         **kwargs: Any,
     ) -> None:
         super().__init__("lat_sim", **kwargs)
-        types = {
-            "odom": Odometry,
-            "accel": AccelWithCovarianceStamped,
-            "lane_model": Path,
-            "longitudinal_plan": JointTrajectory,
+        self._pubs = {
+            t.name: self.create_publisher(message_class(t), t.name, QOS) for t in TABLE_INPUTS
         }
-        self._pubs = {topic: self.create_publisher(types[topic], topic, QOS) for topic in OUTPUTS}
         self._centreline_pub = self.create_publisher(Path, CENTRELINE_TOPIC, LATCHED)
         self.planner_node = planner_node
-        self.trajectory_topic = self.resolve_topic_name(f"{planner_node}/trajectory")
+        self.trajectory_topic = self.resolve_topic_name(planner_topic(planner_node, TRAJECTORY))
         self.planner_name = self.trajectory_topic.rsplit("/", 1)[0]
+        # The planner's per-cycle statuses (its summary goes to /diagnostics).
+        self.status_topic = self.resolve_topic_name(planner_topic(planner_node, CYCLE_STATUS))
         self._answers: dict[int, Any] = {}
         self._statuses: dict[int, Any] = {}
         self.create_subscription(
             JointTrajectory, self.trajectory_topic, self._on_raw_trajectory, QOS, raw=True
         )
         self.create_subscription(
-            DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_raw_diagnostics, QOS, raw=True
+            DiagnosticArray, self.status_topic, self._on_raw_diagnostics, QOS, raw=True
         )
+        if record:  # the planner's summaries too (about 1 Hz), so the bag holds both
+            self.create_subscription(
+                DiagnosticArray, DIAGNOSTICS.name, self._on_raw_summary, QOS, raw=True
+            )
         self._spinner = make_executor(executor, context=self.context)
         self._spinner.add_node(self)
         # Messages travel as bytes both ways, (de)serialized with rosbags (CdrWriter and
@@ -276,8 +289,17 @@ class SimNode(Node):
                 self._statuses[stamp_ns] = status
                 if self.recorder is not None:
                     self.recorder.add_serialized(
-                        DIAGNOSTICS_TOPIC, DIAGNOSTICS_MSGTYPE, stamp_ns, data
+                        self.status_topic, DIAGNOSTICS_MSGTYPE, stamp_ns, data
                     )
+
+    def _on_raw_summary(self, data: bytes) -> None:
+        try:
+            msg: Any = CDR_TYPESTORE.deserialize_cdr(data, DIAGNOSTICS.type_name)
+        except Exception:
+            return
+        if self.recorder is not None and any(s.name == self.planner_name for s in msg.status):
+            stamp_ns = stamp_to_ns(msg.header.stamp)
+            self.recorder.add_serialized(DIAGNOSTICS.name, DIAGNOSTICS.type_name, stamp_ns, data)
 
     def spin_once(self, timeout_s: float) -> None:
         self._spinner.spin_once(timeout_sec=timeout_s)
@@ -296,6 +318,7 @@ class SimNode(Node):
             if self.count_publishers(self.trajectory_topic) < 1:
                 missing.append(f"{self.trajectory_topic} (publisher)")
             if not missing:
+                self._check_lockstep(max(deadline - time.monotonic(), 1.0))
                 return
             if time.monotonic() > deadline:
                 raise ReplayError(
@@ -303,6 +326,17 @@ class SimNode(Node):
                     "(is `planner` running, in the same namespace and ROS_DOMAIN_ID?)"
                 )
             self.spin_once(0.05)
+
+    def _check_lockstep(self, timeout_s: float) -> None:
+        """Fail in one line unless the planner plans in lock-step (a timer-mode planner
+        plans by its clock, and a replay would wait for answers it never gives)."""
+        mode = self.get_planner_parameters(["cycle_mode"], timeout_s)["cycle_mode"]
+        if mode != CycleMode.LOCKSTEP.value:
+            raise ReplayError(
+                f"planner {self.planner_name!r} runs with cycle_mode {mode!r}: replays, play "
+                f"and the ros backend need cycle_mode {CycleMode.LOCKSTEP.value!r} (restart it "
+                "without -p cycle_mode:=timer)"
+            )
 
     def get_planner_parameters(
         self, names: Sequence[str], timeout_s: float, node_name: str | None = None
@@ -400,7 +434,7 @@ class SimNode(Node):
             return kept[1]
         points = geometry.lane(lane)
         lane_ns = int(geometry.lane_stamps[lane])
-        data = self._writer.path(lane_ns, points[:, :2], points[:, 2], key="lane_model")
+        data = self._writer.path(lane_ns, points[:, :2], points[:, 2], key=LANE_MODEL.name)
         if self._lane_cache_bytes + len(data) > LANE_CACHE_BYTES:
             self._lane_cache.clear()
             self._lane_cache_bytes = 0
@@ -417,18 +451,18 @@ class SimNode(Node):
         key = (section.name, lane)
         if self._published_lane != key:  # a new estimate: published before the step's inputs
             lane_ns = int(geometry.lane_stamps[lane])
-            self._publish("lane_model", lane_ns, self._lane_message(geometry, lane))
+            self._publish(LANE_MODEL.name, lane_ns, self._lane_message(geometry, lane))
             self._published_lane = key
         # encode_odometry, encode_accel and encode_longitudinal_plan, serialized. odom first:
         # the planner reads the vehicle's foot on the lane estimate while the rest is
         # serialized and sent (accel still before the plan that completes the step).
-        self._publish("odom", stamp_ns, self._writer.odometry(stamp_ns, motion))
+        self._publish(ODOM.name, stamp_ns, self._writer.odometry(stamp_ns, motion))
         if self.recorder is not None:  # the pose as odom carries it (through its quaternion)
             yaw = quaternion_yaw(*yaw_quaternion(motion.yaw_rad))
             self.recorder.add_tf(stamp_ns, float(motion.x_m), float(motion.y_m), yaw)
-        self._publish("accel", stamp_ns, self._writer.accel(stamp_ns, accel))
+        self._publish(ACCEL.name, stamp_ns, self._writer.accel(stamp_ns, accel))
         self._publish(
-            "longitudinal_plan",
+            LONGITUDINAL_PLAN.name,
             stamp_ns,
             self._writer.longitudinal_plan(stamp_ns, arc, speeds, section.ts),
         )
@@ -498,7 +532,7 @@ class SimNode(Node):
                 raise ReplayError(
                     f"{where} (stamp {stamp_text(stamp_ns)}): no answer on "
                     f"{self.trajectory_topic} within {timeout_s:g} s (planner stopped, or it "
-                    "rejected the inputs: see its log and /diagnostics)"
+                    f"rejected the inputs: see its log and {self.status_topic})"
                 )
             if now > resend:
                 self._published_lane = None
@@ -528,7 +562,7 @@ class SimNode(Node):
                 f"it used the lane estimate of {values.get('lane_stamp')}, "
                 f"not {stamp_text(lane_ns)}"
             )
-        if values.get("curvature_rate_source") != "accel":
+        if values.get("curvature_rate_source") != CurvatureRateSource.ACCEL.value:
             problems.append(f"kappa_dot came from {values.get('curvature_rate_source')}, not accel")
         return problems
 
