@@ -5,6 +5,10 @@
 # A speed schedule: speed_breakpoints [b_1, ..., b_K] (m/s, increasing) and any of
 # w_lateral_offset, w_heading, w_curvature, w_curvature_rate as [w_1, ..., w_K]
 # (log-linear between breakpoints, clamped outside; one value = constant).
+# Start-up settings (fixed while the node runs): cycle_mode lockstep (replays, play,
+# the ros backend) or timer (a vehicle: plan every sample_time on the node clock from
+# the newest fresh inputs); the ages, spans (s) and the lane size limit below apply as
+# the node's parameter descriptions say (`ros2 param describe`).
 /**:
   ros__parameters:
     w_lateral_offset: 14.9
@@ -20,3 +24,11 @@
     speed_breakpoints: [0.0]
     qp_solver: osqp
     publish_path: true
+    wait_for_accel: false
+    cycle_mode: lockstep
+    max_lane_age: 0.5
+    max_odom_age: 0.1
+    max_plan_age: 0.5
+    max_future_stamp: 0.05
+    odom_history: 1.0
+    max_lane_points: 10000

@@ -284,6 +284,43 @@ def test_diagnostics_status_is_named_after_the_node_and_says_the_sources(
     values = {kv.key: kv.value for kv in ok[-1].values}
     assert values["curvature_rate_source"] == "accel"
     assert float(values["solve_time_s"]) > 0 and values["lane_stamp"]
+    assert float(values["cycle_time_s"]) >= float(values["solve_time_s"])
+
+
+def test_diagnostics_gets_a_summary_about_once_a_second(sim: object, comma_section: object) -> None:
+    listener = _Listener(topic="/diagnostics")
+    try:
+        listener.wait_for_diagnostics()
+        start = len(listener.statuses)
+        sim.run_section(comma_section, max_steps=20, first_retry_s=0.5)
+        listener.spin(2.2)
+        summaries = [s for s in listener.statuses[start:] if s.name == "/lat_planner"]
+    finally:
+        listener.close()
+    assert 1 <= len(summaries) <= 4, len(summaries)
+    values = [{kv.key: kv.value for kv in s.values} for s in summaries]
+    assert all(v["cycle_mode"] == "lockstep" for v in values)
+    assert sum(int(v["cycles_planned"]) for v in values) >= 19
+    assert all(s.level == b"\x00" for s in summaries), [s.message for s in summaries]
+
+
+def test_a_lane_of_too_many_poses_is_refused_with_the_reason(planner: object) -> None:
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+
+    listener = _Listener()
+    try:
+        publisher = listener.node.create_publisher(Path, "lane_model", 10)
+        listener.wait_for_subscribers([publisher])
+        msg = Path()
+        msg.header.frame_id = "odom"
+        msg.poses = [PoseStamped() for _ in range(10_001)]
+        publisher.publish(msg)
+        listener.spin(1.0)
+        messages = [s.message for s in listener.statuses]
+    finally:
+        listener.close()
+    assert any("10001 poses, more than max_lane_points = 10000" in m for m in messages), messages
 
 
 def test_two_planners_in_two_namespaces_never_see_each_other(
@@ -412,6 +449,10 @@ def test_start_up_settings_cannot_change_while_running(sim: object) -> None:
     [
         (["--ros-args", "-p", "qp_solver:=cplex"], "qp_solver must be one of osqp, riccati"),
         (["--ros-args", "--params-file", "/nonexistent.yaml"], "error"),
+        (["--ros-args", "-p", "w_heding:=1.0"], "unknown parameter(s) w_heding"),
+        (["--ros-args", "-p", "cycle_mode:=fast"], "cycle_mode must be one of lockstep, timer"),
+        (["--ros-args", "-p", "max_lane_points:=1"], "max_lane_points"),
+        (["--ros-args", "-p", "max_odom_age:=-1.0"], "max_odom_age"),
     ],
 )
 def test_bad_start_up_is_one_line(args: list[str], message: str, session_domain_id: int) -> None:

@@ -128,6 +128,34 @@ def test_default_config_equals_the_defaults_in_source_and_install() -> None:
         assert {k: values[k] for k in names} == names, path
 
 
+def test_default_config_holds_the_start_up_defaults() -> None:
+    from dataclasses import asdict
+
+    from lat_planner.planner_parameters import StartupParameters
+
+    values = yaml.safe_load((PACKAGE / "config" / "planner.yaml").read_text())["/**"]
+    defaults = asdict(StartupParameters())
+    assert {k: values["ros__parameters"][k] for k in defaults} == defaults
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"cycle_mode": "fast"}, "cycle_mode must be one of lockstep, timer"),
+        ({"qp_solver": "cplex"}, "qp_solver must be one of"),
+        ({"max_lane_points": 1}, r"max_lane_points must be in \[2, 1e\+06\]"),
+        ({"odom_history": 0.0}, "odom_history must be in"),
+        ({"max_odom_age": float("nan")}, "max_odom_age must be in"),
+        ({"max_plan_age": "1"}, "max_plan_age must be a number"),
+    ],
+)
+def test_bad_start_up_settings_name_the_parameter(changes: dict, message: str) -> None:
+    from lat_planner.planner_parameters import StartupParameters
+
+    with pytest.raises(ParameterError, match=message):
+        StartupParameters(**changes)
+
+
 @pytest.mark.ros
 def test_parameters_yaml_round_trips_through_rclpy(tmp_path: Path) -> None:
     from rcl_interfaces.msg import ParameterType

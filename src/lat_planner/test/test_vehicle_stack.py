@@ -1,0 +1,221 @@
+"""The planner in a vehicle stack (issue 20's acceptance test; the integrator's example).
+
+An independent rclpy stack, written from the message definitions only (no code of this
+project on its side): odometry at 50 Hz, a camera's lane ``nav_msgs/Path`` at 15 Hz in
+``base_link`` stamped at capture and published 60 ms late, no longitudinal plan, no
+accel, a vehicle on a circle of R = 150 m at 20 m/s. The planner, started with
+``cycle_mode:=timer``, must plan at least 8 times a second once settled, with curvature
+along tau = 10..30 within 10 % of 1/R, and publish an OK ``/diagnostics`` summary at
+most 3 times a second; the same with RELIABLE publishers and with the lane in ``odom``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+RADIUS_M = 150.0
+SPEED_MPS = 20.0
+ODOM_PERIOD_S = 0.02
+LANE_PERIOD_S = 1.0 / 15.0
+LANE_DELAY_S = 0.06
+NAMESPACE = "/vehicle_stack"
+SETTLE_S = 1.0
+MEASURE_S = 2.0
+
+
+def pose_on_circle(t_s: float) -> tuple[float, float, float]:
+    """x, y, yaw in odom at time t of a vehicle turning left about (0, R)."""
+    phi = SPEED_MPS * t_s / RADIUS_M
+    return RADIUS_M * math.sin(phi), RADIUS_M * (1.0 - math.cos(phi)), phi
+
+
+class VehicleStack:
+    """Publishes what a vehicle's localisation and lane camera publish, on their own
+    clocks; collects the planner's trajectories and its /diagnostics summaries."""
+
+    def __init__(self, reliable: bool, lane_frame: str) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry, Path
+        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from trajectory_msgs.msg import JointTrajectory
+
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("vehicle", namespace=NAMESPACE, context=self.context)
+        qos = (
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            if reliable
+            else qos_profile_sensor_data
+        )
+        self.odom_pub = self.node.create_publisher(Odometry, "odom", qos)
+        self.lane_pub = self.node.create_publisher(Path, "lane_model", qos)
+        self.lane_frame = lane_frame
+        self.start = time.monotonic()
+        self.clock_origin_ns = self.node.get_clock().now().nanoseconds
+        self.pending_lanes: list[tuple[float, Path]] = []
+        self.trajectories: list[tuple[float, list[float]]] = []  # (received at, kappa per tau)
+        self.summaries: list[tuple[float, int, str]] = []  # (received at, level, message)
+        planner = f"{NAMESPACE}/lat_planner"
+        self.node.create_subscription(
+            JointTrajectory,
+            f"{planner}/trajectory",
+            lambda m: self.trajectories.append(
+                (time.monotonic(), [p.positions[0] for p in m.points])
+            ),
+            10,
+        )
+        self.node.create_subscription(
+            DiagnosticArray,
+            "/diagnostics",
+            lambda m: self.summaries.extend(
+                (time.monotonic(), s.level[0] if isinstance(s.level, bytes) else s.level, s.message)
+                for s in m.status
+                if s.name == planner
+            ),
+            10,
+        )
+        self.node.create_timer(ODOM_PERIOD_S, self._publish_odom)
+        self.node.create_timer(LANE_PERIOD_S, self._capture_lane)
+        self.node.create_timer(0.005, self._deliver_lanes)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _now(self) -> tuple[int, float]:
+        now_ns = self.node.get_clock().now().nanoseconds
+        return now_ns, (now_ns - self.clock_origin_ns) / 1e9
+
+    @staticmethod
+    def _stamp(msg_stamp: object, ns: int) -> None:
+        msg_stamp.sec, msg_stamp.nanosec = divmod(ns, 1_000_000_000)  # type: ignore[attr-defined]
+
+    def _publish_odom(self) -> None:
+        from nav_msgs.msg import Odometry
+
+        now_ns, t = self._now()
+        x, y, yaw = pose_on_circle(t)
+        msg = Odometry()
+        self._stamp(msg.header.stamp, now_ns)
+        msg.header.frame_id = "odom"
+        msg.child_frame_id = "base_link"
+        msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+        msg.pose.pose.orientation.z = math.sin(yaw / 2.0)
+        msg.pose.pose.orientation.w = math.cos(yaw / 2.0)
+        msg.twist.twist.linear.x = SPEED_MPS
+        msg.twist.twist.angular.z = SPEED_MPS / RADIUS_M
+        self.odom_pub.publish(msg)
+
+    def _capture_lane(self) -> None:
+        """The lane centre (the circle) as the camera sees it now: 2 m apart from 10 m
+        behind to 120 m ahead, in ``lane_frame``; delivered LANE_DELAY_S later."""
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Path
+
+        now_ns, t = self._now()
+        x0, y0, yaw0 = pose_on_circle(t)
+        msg = Path()
+        self._stamp(msg.header.stamp, now_ns)
+        msg.header.frame_id = self.lane_frame
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        for k in range(-5, 61):
+            phi = yaw0 + 2.0 * k / RADIUS_M
+            px, py = RADIUS_M * math.sin(phi), RADIUS_M * (1.0 - math.cos(phi))
+            heading = phi
+            if self.lane_frame == "base_link":  # R(yaw0)^T (p - t)
+                dx, dy = px - x0, py - y0
+                px, py, heading = c * dx + s * dy, -s * dx + c * dy, phi - yaw0
+            pose = PoseStamped()
+            pose.header = msg.header
+            pose.pose.position.x, pose.pose.position.y = px, py
+            pose.pose.orientation.z = math.sin(heading / 2.0)
+            pose.pose.orientation.w = math.cos(heading / 2.0)
+            msg.poses.append(pose)
+        self.pending_lanes.append((time.monotonic() + LANE_DELAY_S, msg))
+
+    def _deliver_lanes(self) -> None:
+        now = time.monotonic()
+        while self.pending_lanes and self.pending_lanes[0][0] <= now:
+            self.lane_pub.publish(self.pending_lanes.pop(0)[1])
+
+    def run(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture(scope="module")
+def timer_planner(session_domain_id: int) -> Iterator[object]:
+    from lat_planner.ros.launch import start_planner
+
+    config = Path(__file__).resolve().parents[1] / "config" / "planner.yaml"
+    process = start_planner(
+        config,
+        namespace=NAMESPACE,
+        parameters={"cycle_mode": "timer"},
+        domain_id=session_domain_id,
+    )
+    yield process
+    process.close()
+
+
+@pytest.mark.parametrize(
+    ("reliable", "lane_frame"),
+    [(False, "base_link"), (True, "base_link"), (False, "odom")],
+    ids=["best_effort-base_link", "reliable-base_link", "best_effort-odom"],
+)
+def test_a_vehicle_stack_gets_plans_of_the_circle(
+    timer_planner: object, reliable: bool, lane_frame: str
+) -> None:
+    stack = VehicleStack(reliable, lane_frame)
+    try:
+        deadline = time.monotonic() + 30.0
+        while (
+            stack.odom_pub.get_subscription_count() < 1
+            or stack.node.count_publishers(f"{NAMESPACE}/lat_planner/trajectory") < 1
+        ):
+            assert timer_planner.poll() is None, timer_planner.exit_reason()  # type: ignore[attr-defined]
+            assert time.monotonic() < deadline, "the planner did not connect"
+            stack.executor.spin_once(timeout_sec=0.05)
+        begin = time.monotonic()
+        stack.run(SETTLE_S + MEASURE_S + 0.2)
+    finally:
+        stack.close()
+    settled = begin + SETTLE_S
+    window = [k for t, k in stack.trajectories if settled <= t < settled + MEASURE_S]
+    assert len(window) >= 8 * MEASURE_S, (len(window), stack.summaries[-3:])
+    for kappa in window:
+        along = kappa[10:31]
+        assert len(along) == 21
+        assert all(abs(k * RADIUS_M - 1.0) <= 0.1 for k in along), along
+    span = stack.summaries[-1][0] - begin if stack.summaries else 0.0
+    assert len(stack.summaries) <= 3 * max(span, 1.0) + 1, len(stack.summaries)
+    after = [(level, message) for t, level, message in stack.summaries if t >= settled + 1.0]
+    assert after, "no /diagnostics summary once settled"
+    assert all(level == 0 for level, _ in after), after
+
+
+def test_replays_refuse_a_planner_in_timer_mode(timer_planner: object) -> None:
+    import rclpy
+    from lat_sim.ros import sim_node
+
+    context = sim_node.init_context()
+    try:
+        node = sim_node.SimNode(context=context, namespace=NAMESPACE)
+        with pytest.raises(sim_node.ReplayError, match=r"cycle_mode 'timer'.*lockstep"):
+            node.wait_for_planner(30.0)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
