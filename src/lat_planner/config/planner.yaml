@@ -26,6 +26,7 @@
     publish_path: true
     wait_for_accel: false
     cycle_mode: lockstep
+    autostart: true
     max_lane_age: 0.5
     max_odom_age: 0.1
     max_plan_age: 0.5

@@ -322,6 +322,7 @@ class StartupParameters:
     publish_path: bool = True
     wait_for_accel: bool = False
     cycle_mode: str = "lockstep"
+    autostart: bool = True
     max_lane_age: float = 0.5
     max_odom_age: float = 0.1
     max_plan_age: float = 0.5

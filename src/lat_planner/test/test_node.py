@@ -655,3 +655,64 @@ def test_a_signal_while_the_node_starts_is_a_quiet_stop(session_domain_id: int) 
     for code, err in outcomes:
         assert "Traceback" not in err, err
         assert code in (0, -signal.SIGTERM), err
+
+
+def test_lifecycle_transitions_through_the_standard_services(
+    default_params: Path, comma_section: object
+) -> None:
+    """autostart:=false waits unconfigured; configure / activate / deactivate / cleanup /
+    shutdown through lifecycle_msgs services; it plans only while active."""
+    import time
+
+    import rclpy
+    from lat_planner.ros.launch import start_planner
+    from lat_sim.ros import sim_node
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    process = start_planner(default_params, namespace="/managed", parameters={"autostart": "false"})
+    context = sim_node.init_context()
+    try:
+        node = sim_node.SimNode(context=context, namespace="/managed")
+        get_state = node.create_client(GetState, "/managed/lat_planner/get_state")
+        change_state = node.create_client(ChangeState, "/managed/lat_planner/change_state")
+        assert get_state.wait_for_service(timeout_sec=30.0), process.exit_reason()
+        assert change_state.wait_for_service(timeout_sec=30.0)
+
+        def call(client: object, request: object) -> object:
+            future = client.call_async(request)  # type: ignore[attr-defined]
+            node._spinner.spin_until_future_complete(future, timeout_sec=30.0)
+            assert future.done(), "no answer"
+            return future.result()
+
+        def state() -> str:
+            return call(get_state, GetState.Request()).current_state.label
+
+        def transition(transition_id: int) -> None:
+            assert call(
+                change_state, ChangeState.Request(transition=Transition(id=transition_id))
+            ).success
+
+        assert state() == "unconfigured"
+        transition(Transition.TRANSITION_CONFIGURE)
+        assert state() == "inactive"
+        started = time.monotonic()
+        with pytest.raises(sim_node.ReplayError, match=r"active \(it is inactive\)"):
+            node.wait_for_planner(1.0)
+        assert time.monotonic() - started < 10.0
+        transition(Transition.TRANSITION_ACTIVATE)
+        assert state() == "active"
+        node.wait_for_planner(30.0)
+        run = node.run_section(comma_section, max_steps=5, first_retry_s=0.5)
+        assert run.trajectories.shape[0] == 4
+        transition(Transition.TRANSITION_DEACTIVATE)
+        assert state() == "inactive"
+        transition(Transition.TRANSITION_CLEANUP)
+        assert state() == "unconfigured"
+        transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+        assert state() == "finalized"
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        process.close()
+    assert process.poll() in (None, 0), process.exit_reason()

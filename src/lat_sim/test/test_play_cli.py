@@ -180,7 +180,7 @@ def test_no_planner_exits_1_naming_the_missing_topics() -> None:
     assert_one_line(
         result,
         1,
-        "no planner within 1 s",
+        "no planner within 1.",  # the real wait: 1.0 s or a little more
         "/no_planner_here/odom",
         "/no_planner_here/lane_model",
         "/no_planner_here/longitudinal_plan",

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -83,7 +84,8 @@ def test_replay_without_a_planner_fails_with_one_line(session_domain_id: int) ->
         env={**os.environ, "ROS_DOMAIN_ID": str(session_domain_id + 102)},
     )
     assert result.returncode == 1
-    assert result.stderr.count("\n") == 1 and "no planner within 1 s" in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert re.search(r"no planner within 1\.\d s", result.stderr), result.stderr
 
 
 def test_bad_rate_is_rejected_before_ros_starts(capsys: pytest.CaptureFixture) -> None:

@@ -64,6 +64,7 @@ params file) is refused in one line naming it.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from collections import OrderedDict
@@ -71,6 +72,7 @@ from collections.abc import Sequence
 from dataclasses import fields
 from typing import Any, NoReturn
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import (
@@ -81,6 +83,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -106,6 +109,7 @@ from lat_planner.planner_parameters import (
     StartupParameters,
     ros_bound_value,
 )
+from lat_planner.qp import PlanningProblem
 from lat_planner.ros.runtime import EXECUTORS, make_executor, message_class, topic_qos
 from lat_planner.ros.topics import (
     CdrReader,
@@ -220,6 +224,8 @@ _STARTUP_DESCRIPTIONS = {
     "publish_path": "publish ~/path for viewers",
     "wait_for_accel": "lockstep: plan a stamp only once accel stamped the same has arrived too "
     "(deterministic kappa_dot in lock-step replays)",
+    "autostart": "go through configure and activate at start (default true); false: wait "
+    "for the lifecycle services (`ros2 lifecycle set ... configure`)",
     "cycle_mode": "lockstep (default: plan a stamp once its inputs with that stamp arrived; "
     "replays) or timer (plan every sample_time on the node clock from the newest fresh "
     "inputs; a vehicle)",
@@ -277,7 +283,7 @@ class _SkipError(PlannerError):
         self.reason = reason
 
 
-class PlannerNode(Node):
+class PlannerNode(LifecycleNode):
     """Plans at every complete set of inputs (lockstep) or every Ts (timer); parameters
     swap whole between cycles."""
 
@@ -321,6 +327,7 @@ class PlannerNode(Node):
         self._max_odom_age_ns = round(startup.max_odom_age * NS_PER_S)
         self._max_plan_age_ns = round(startup.max_plan_age * NS_PER_S)
         self._max_future_ns = round(startup.max_future_stamp * NS_PER_S)
+        self.autostart = startup.autostart
         # No bound is reported as +-NO_BOUND, never inf (which `ros2 param load` cannot read
         # back): normalise what the params file declared, and every later set.
         self.set_parameters(self._finite_bounds([self.get_parameter(n) for n in BOUNDS]))
@@ -341,12 +348,28 @@ class PlannerNode(Node):
         # bytes both ways, no rclpy message objects on the planning path.
         self._readers = {t.name: CdrReader(message_class(t), t.type_name) for t in INPUTS}
         self._writer = CdrWriter()
+        self._status_name = self.get_fully_qualified_name()
+        self._timer_period = parameters.sample_time
+        # Made by configure, removed by cleanup (a managed node: module docstring).
+        self._active_now = False
+        self._subscriptions: list[Any] = []
+        self._publishers: list[Any] = []
+        self._timer: Any = None
+        self._summary_timer: Any = None
+
+    # -- lifecycle (a managed node) ------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publishers and subscriptions made; the chosen solver's kernels compiled (numba,
+        from its cache when there), so that the first cycle is on time."""
         self._trajectory_pub = self._publisher(TRAJECTORY)
         self._path_pub = self._publisher(PATH)
         self._status_pub = self._publisher(CYCLE_STATUS)
         self._diagnostics_pub = self._publisher(DIAGNOSTICS)
-        self._status_name = self.get_fully_qualified_name()
-        for topic in INPUTS:
+        self._publishers = [
+            self._trajectory_pub, self._path_pub, self._status_pub, self._diagnostics_pub,
+        ]  # fmt: skip
+        self._subscriptions = [
             self.create_subscription(
                 message_class(topic),
                 topic.name,
@@ -354,16 +377,82 @@ class PlannerNode(Node):
                 topic_qos(topic, self.mode),
                 raw=True,
             )
-        self._timer_period = parameters.sample_time
-        self._timer = (
-            self.create_timer(self._timer_period, self._timer_cycle)
-            if self.mode is CycleMode.TIMER
-            else None
-        )
+            for topic in INPUTS
+        ]
+        try:
+            self._warm_up()
+        except PlannerError as err:
+            self.get_logger().error(f"configure: the solver does not plan a straight lane: {err}")
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publishers enabled, cycles start (timer mode: the planning timer)."""
+        result = super().on_activate(state)
+        self._window = CycleWindow(self._now_ns())
+        self._timer_period = self._active[0].sample_time
+        if self.mode is CycleMode.TIMER:
+            self._timer = self.create_timer(self._timer_period, self._timer_cycle)
         self._summary_timer = self.create_timer(SUMMARY_PERIOD_S, self._publish_summary)
+        self._active_now = True
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """No cycle and nothing published until activated again; inputs are dropped."""
+        self._active_now = False
+        self._destroy_timers()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Back to unconfigured: interfaces removed, everything kept from inputs dropped."""
+        self._remove_interfaces()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active_now = False
+        self._remove_interfaces()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _destroy_timers(self) -> None:
+        for timer in (self._timer, self._summary_timer):
+            if timer is not None:
+                timer.cancel()
+                self.destroy_timer(timer)
+        self._timer = self._summary_timer = None
+
+    def _remove_interfaces(self) -> None:
+        self._destroy_timers()
+        for subscription in self._subscriptions:
+            self.destroy_subscription(subscription)
+        for publisher in self._publishers:
+            self.destroy_lifecycle_publisher(publisher)
+        self._subscriptions, self._publishers = [], []
+        self._pending.clear()
+        self._lanes.clear()
+        self._newest.clear()
+        self._previous = None
+        self._lane_in_odom = None
+        self._history = OdometryHistory(self._startup["odom_history"])
+
+    def _warm_up(self) -> None:
+        """One plan of a straight lane at 10 m/s with the chosen solver (compiles the
+        riccati kernels; osqp and active_set set up their workspaces)."""
+        parameters, cfp = self._active
+        n = parameters.horizon_steps
+        problem = PlanningProblem(
+            speeds_mps=np.full(n, 10.0),
+            reference=np.zeros((n + 1, 3)),
+            initial_state=np.array([0.1, 0.0, 0.0, 0.0]),
+            sample_time_s=parameters.sample_time,
+            u_min=parameters.u_min,
+            u_max=parameters.u_max,
+        )
+        self._solve(problem, cfp)
 
     def _publisher(self, topic: Topic) -> Any:
-        return self.create_publisher(message_class(topic), topic.name, topic_qos(topic, self.mode))
+        return self.create_lifecycle_publisher(
+            message_class(topic), topic.name, topic_qos(topic, self.mode)
+        )
 
     def _now_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
@@ -422,6 +511,8 @@ class PlannerNode(Node):
         # of the executor for a typed subscription). rosbags' CDR deserialiser is
         # several times faster than rclpy's message objects, with the same field
         # values (CdrReader: rclpy's decoder reads what rosbags refuses).
+        if not self._active_now:  # inactive: a managed node does nothing with its inputs
+            return
         self._window.add_arrival(topic.name)
         try:
             msg: Any = self._readers[topic.name](data)
@@ -884,16 +975,33 @@ def main(args: Sequence[str] | None = None) -> int:
             rclpy.try_shutdown()
             return 0
         raise
-    executor = make_executor(executor_name)
-    executor.add_node(node)
     try:
+        if node.autostart and not _start(node):
+            node.destroy_node()
+            rclpy.try_shutdown()
+            return _fail("configure or activate failed (autostart): see the log above")
+        executor = make_executor(executor_name)
+        executor.add_node(node)
         _spin(executor, node, executor_name)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT/SIGTERM mid-cycle: rclpy shut the context down under a callback (e.g.
+        # "publisher's context is invalid"); a stop, not a fault.
+        if rclpy.ok():
+            raise
     finally:
-        node.destroy_node()
+        with contextlib.suppress(Exception):  # the context may already be gone
+            node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _start(node: PlannerNode) -> bool:
+    """configure, then activate (the parameter autostart); whether both succeeded."""
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        return False
+    return bool(node.trigger_activate() == TransitionCallbackReturn.SUCCESS)
 
 
 if __name__ == "__main__":

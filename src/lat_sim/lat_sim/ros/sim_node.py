@@ -259,6 +259,7 @@ class SimNode(Node):
             self.create_subscription(
                 DiagnosticArray, DIAGNOSTICS.name, self._on_raw_summary, QOS, raw=True
             )
+        self._state_client: Any = None
         self._spinner = make_executor(executor, context=self.context)
         self._spinner.add_node(self)
         # Messages travel as bytes both ways, (de)serialized with rosbags (CdrWriter and
@@ -305,8 +306,10 @@ class SimNode(Node):
         self._spinner.spin_once(timeout_sec=timeout_s)
 
     def wait_for_planner(self, timeout_s: float) -> None:
-        """Until the planner subscribes to every input and publishes its trajectory."""
-        deadline = time.monotonic() + timeout_s
+        """Until the planner subscribes to every input, publishes its trajectory and is in
+        the lifecycle state ``active``; then ReplayError unless it runs in lock-step."""
+        began = time.monotonic()
+        deadline = began + timeout_s
         while True:
             if self.cancel.is_set():
                 raise ReplayInterruptedError("interrupted while waiting for the planner")
@@ -318,14 +321,33 @@ class SimNode(Node):
             if self.count_publishers(self.trajectory_topic) < 1:
                 missing.append(f"{self.trajectory_topic} (publisher)")
             if not missing:
-                self._check_lockstep(max(deadline - time.monotonic(), 1.0))
-                return
+                state = self._planner_state(max(min(deadline - time.monotonic(), 2.0), 0.5))
+                if state == "active":
+                    self._check_lockstep(max(deadline - time.monotonic(), 1.0))
+                    return
+                missing.append(f"{self.planner_name} active (it is {state})")
             if time.monotonic() > deadline:
                 raise ReplayError(
-                    f"no planner within {timeout_s:g} s: nobody on {', '.join(missing)} "
+                    f"no planner within {time.monotonic() - began:.1f} s: still missing "
+                    f"{', '.join(missing)} "
                     "(is `planner` running, in the same namespace and ROS_DOMAIN_ID?)"
                 )
             self.spin_once(0.05)
+
+    def _planner_state(self, timeout_s: float) -> str:
+        """The planner's lifecycle state label (``active``, ...), through its
+        ``get_state`` service; "no answer" when it gives none within ``timeout_s``."""
+        from lifecycle_msgs.srv import GetState
+
+        if self._state_client is None:
+            self._state_client = self.create_client(GetState, f"{self.planner_name}/get_state")
+        if not self._state_client.wait_for_service(timeout_sec=timeout_s):
+            return "without a get_state service"
+        future = self._state_client.call_async(GetState.Request())
+        self._spinner.spin_until_future_complete(future, timeout_sec=timeout_s)
+        if not future.done() or future.result() is None:
+            return "not answering get_state"
+        return str(future.result().current_state.label)
 
     def _check_lockstep(self, timeout_s: float) -> None:
         """Fail in one line unless the planner plans in lock-step (a timer-mode planner
