@@ -40,7 +40,7 @@ class VehicleStack:
     """Publishes what a vehicle's localisation and lane camera publish, on their own
     clocks; collects the planner's trajectories and its /diagnostics summaries."""
 
-    def __init__(self, reliable: bool, lane_frame: str) -> None:
+    def __init__(self, reliable: bool, lane_frame: str, planner: str = "lat_planner") -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry, Path
@@ -63,7 +63,7 @@ class VehicleStack:
         self.pending_lanes: list[tuple[float, Path]] = []
         self.trajectories: list[tuple[float, list[float]]] = []  # (received at, kappa per tau)
         self.summaries: list[tuple[float, int, str]] = []  # (received at, level, message)
-        planner = f"{NAMESPACE}/lat_planner"
+        planner = f"{NAMESPACE}/{planner}"
         self.node.create_subscription(
             JointTrajectory,
             f"{planner}/trajectory",
@@ -219,3 +219,44 @@ def test_replays_refuse_a_planner_in_timer_mode(timer_planner: object) -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGINT"])
+def test_a_signal_while_it_plans_ends_it_cleanly(signal_name: str, session_domain_id: int) -> None:
+    """Signals at random moments of planning (fed by the vehicle stack in timer mode, in
+    a namespace of its own): each try exits 0 within 2 s with no traceback."""
+    import random
+    import signal
+
+    from lat_planner.ros.launch import start_planner
+
+    config = Path(__file__).resolve().parents[1] / "config" / "planner.yaml"
+    rng = random.Random(20)
+    for attempt in range(3):
+        process = start_planner(
+            config,
+            namespace=NAMESPACE,
+            parameters={"cycle_mode": "timer"},
+            ros_args=["-r", f"__node:=signal_{attempt}"],
+            domain_id=session_domain_id,
+        )
+        stack = VehicleStack(reliable=False, lane_frame="base_link", planner=f"signal_{attempt}")
+        try:
+            deadline = time.monotonic() + 30.0
+            while not stack.trajectories:
+                assert process.poll() is None, process.exit_reason()
+                assert time.monotonic() < deadline, "no plan"
+                stack.executor.spin_once(timeout_sec=0.01)
+            stack.run(rng.uniform(0.0, 0.3))
+            process.popen.send_signal(getattr(signal, signal_name))
+            sent = time.monotonic()
+            while process.poll() is None and time.monotonic() - sent < 5.0:
+                stack.executor.spin_once(timeout_sec=0.01)
+            waited = time.monotonic() - sent
+            code, log = process.poll(), process.exit_reason(5000)
+        finally:
+            stack.close()
+            process.close()
+        assert code == 0, (attempt, log)
+        assert waited < 2.0, (attempt, waited)
+        assert "Traceback" not in log, (attempt, log)

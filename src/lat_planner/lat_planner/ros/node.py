@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 import time
 from collections import OrderedDict
@@ -949,6 +950,25 @@ def _fail(message: str) -> int:
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """The ``planner`` executable (``args`` None: ``sys.argv``, and the process leaves as
+    soon as the node is down: :func:`_leave`)."""
+    code = _main(args)
+    if args is None:
+        _leave(code)
+    return code
+
+
+def _leave(code: int) -> NoReturn:
+    """Exit now with ``code``. Once the node and the context are shut down, the
+    interpreter's own teardown of rclpy's and DDS's objects took 1 to 3 s more (measured:
+    SIGTERM to exit 1.2 s idle, 3.7 s on a loaded machine), past the 2 s a stop may take;
+    nothing is left to write but the standard streams, flushed here."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _main(args: Sequence[str] | None) -> int:
     argv = list(sys.argv if args is None else ["planner", *args])
     if "--ros-args" in argv and any(
         a in ("-h", "--help") for a in argv[argv.index("--ros-args") :]
