@@ -59,5 +59,8 @@ clean: clean-numba
 
 # numba keys each cached kernel on its own file only: a kernel that calls a
 # function of another file keeps the old callee after that file changes.
+# The cache lives in a user folder (lat_planner.numba_cache); older checkouts kept
+# it beside the sources, so both are cleared.
 clean-numba:
+	rm -rf "$${NUMBA_CACHE_DIR:-$${XDG_CACHE_HOME:-$$HOME/.cache}/lat_tuning/numba}"
 	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

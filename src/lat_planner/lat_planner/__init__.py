@@ -16,7 +16,16 @@ plan with it, and ``ros/`` wraps it as the ``planner`` node:
   longitudinal plan (what a vehicle knows);
 - ``planner_parameters``: the node's parameters as one validated value;
 - ``stamps_and_frames``: nanosecond stamps and yaw quaternions;
+- ``topic_table``: every topic's name, type, direction and QoS per cycle mode;
+- ``timer_cycle``: the inputs of a timer-mode cycle (lane frame, plan resampling,
+  eq. 1 advance);
+- ``cycle_diagnostics``: the ``/diagnostics`` summary and its levels;
+- ``numba_cache``: numba's cache in a user folder, never in the source tree;
 - ``errors``: the package's error classes.
 
 ``ros/``: ``node``, ``topics``, ``launch``, ``runtime`` (the ROS 2 shell).
 """
+
+from lat_planner.numba_cache import use_user_cache_dir
+
+use_user_cache_dir()  # before any kernel module imports numba

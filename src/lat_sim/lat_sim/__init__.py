@@ -15,3 +15,7 @@ core as the planner at every step, and the data it runs on (DESIGN sections
 - ``cli/``: the executables (``lat_sim COMMAND``);
 - ``errors``: the package's error classes.
 """
+
+from lat_planner.numba_cache import use_user_cache_dir
+
+use_user_cache_dir()  # before any kernel module imports numba

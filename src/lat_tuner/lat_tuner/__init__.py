@@ -14,3 +14,7 @@ training sections as the objective:
 - ``bench/``: benchmarks of the whole tool; ``cli/``: the executables;
 - ``errors``: the package's error classes.
 """
+
+from lat_planner.numba_cache import use_user_cache_dir
+
+use_user_cache_dir()  # before any kernel module imports numba
