@@ -156,3 +156,22 @@ def test_planned_speeds_at_bag_scale_stamps(play) -> None:
     np.testing.assert_allclose(speeds, [15.0, 20.0, 18.0, 16.0, 16.0], rtol=1e-6)
     np.testing.assert_allclose(arc, [0.0, 7.5, 17.5, 26.5, 34.5], rtol=1e-6)
     assert arc.shape == speeds.shape == (5,)
+
+
+def test_a_planner_waiting_for_accel_is_refused_with_the_reason(play, planner: object) -> None:
+    """The session's planner runs with wait_for_accel true (for lock-step replays); a raw
+    bag has no accel, so play says so at once instead of timing out at every step."""
+    import rclpy
+    from lat_sim.ros import sim_node
+
+    context = sim_node.init_context()
+    try:
+        node = play.PlayNode(context=context)
+        node.wait_for_planner(30.0)
+        with pytest.raises(
+            sim_node.ReplayError, match=r"wait_for_accel true.*wait_for_accel:=false"
+        ):
+            node.play(COMMA_BAG, 30, TS, max_steps=3)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -97,3 +97,40 @@ def test_bad_rate_is_rejected_before_ros_starts(capsys: pytest.CaptureFixture) -
     assert capsys.readouterr().err == (
         "lat_sim replay: error: argument --rate: must be > 0, got '0' (see --help)\n"
     )
+
+
+@pytest.mark.parametrize(("signal_name", "code"), [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_while_waiting_ends_replay_in_one_line(
+    signal_name: str, code: int, session_domain_id: int
+) -> None:
+    """Once the replay's node is up (waiting for a planner that never comes), SIGINT
+    exits 130 and SIGTERM 143, within 2 s, with one line and no traceback."""
+    import signal
+    import time
+
+    import rclpy
+    from lat_sim.ros import sim_node
+
+    env = {**os.environ, "ROS_DOMAIN_ID": str(session_domain_id)}
+    command = [str(replay_executable()), str(COMMA_BAG), "--dcfp", SET_A]
+    command += ["--connect-timeout", "60", "--ros-args", "-r", "__ns:=/signalled"]
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=env)
+    context = sim_node.init_context()
+    try:
+        node = rclpy.create_node("watcher", context=context)
+        deadline = time.monotonic() + 60.0
+        while node.count_publishers("/signalled/odom") < 1:
+            assert process.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(0.3)
+        process.send_signal(getattr(signal, signal_name))
+        sent = time.monotonic()
+        _, stderr = process.communicate(timeout=10)
+        waited = time.monotonic() - sent
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == code, stderr
+    assert waited < 2.0 and stderr.count("\n") == 1 and "Traceback" not in stderr, stderr

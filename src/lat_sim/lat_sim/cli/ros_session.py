@@ -2,12 +2,14 @@
 
 One place for what both do around their work: a fresh rclpy context with the
 command's ROS arguments, the node, its recording written on success, and every
-way out as one line on stderr (the project's errors exit 1, Ctrl-C exits 130),
-with the node destroyed and the context shut down whatever happens.
+way out as one line on stderr (the project's errors exit 1, Ctrl-C exits 130,
+SIGTERM 143), with the node destroyed and the context shut down whatever happens.
 """
 
 from __future__ import annotations
 
+import signal
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,6 +17,15 @@ from typing import Any
 
 from lat_sim.cli.arguments import fail
 from lat_sim.errors import SimError
+
+
+class TerminatedError(BaseException):
+    """SIGTERM arrived (a BaseException, like KeyboardInterrupt: no ``except Exception``
+    on the way out swallows it)."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise TerminatedError
 
 
 @contextmanager
@@ -28,6 +39,8 @@ def ros_session(
     from lat_sim.ros import sim_node
 
     context = None
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
     try:
         context = sim_node.init_context(ros_argv)
         node = make_node(context)
@@ -41,6 +54,10 @@ def ros_session(
         fail(prog, str(err))
     except KeyboardInterrupt:
         fail(prog, "interrupted", 130)
+    except TerminatedError:
+        fail(prog, "terminated", 143)
     finally:
         if context is not None:
             rclpy.try_shutdown(context=context)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)

@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from lat_planner.ros.topics import encode_longitudinal_plan
 from lat_planner.stamps_and_frames import NS_PER_S, stamp_text
-from lat_planner.topic_table import LANE_MODEL, LONGITUDINAL_PLAN, ODOM
+from lat_planner.topic_table import ACCEL, LANE_MODEL, LONGITUDINAL_PLAN, ODOM
 from numpy.typing import NDArray
 
 from lat_sim.data.bag_reader import read_raw_bag
@@ -93,6 +93,12 @@ class PlayNode(SimNode):
         rate: float | None = None,
         max_steps: int | None = None,
     ) -> PlayResult:
+        waits = self.get_planner_parameters(["wait_for_accel"], timeout_s)["wait_for_accel"]
+        if waits:  # it would wait for every step's accel, which no raw bag carries
+            raise ReplayError(
+                f"planner {self.planner_name!r} runs with wait_for_accel true, but a raw bag "
+                f"carries no {ACCEL.name}: restart it with -p wait_for_accel:=false"
+            )
         drive = read_raw_bag(bag, topics)
         records = read_topic_records(Path(bag), [topics.odometry, topics.lane_model])
         odom_bytes = [data for _, data in records.messages[topics.odometry]]
