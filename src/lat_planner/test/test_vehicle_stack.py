@@ -40,7 +40,13 @@ class VehicleStack:
     """Publishes what a vehicle's localisation and lane camera publish, on their own
     clocks; collects the planner's trajectories and its /diagnostics summaries."""
 
-    def __init__(self, reliable: bool, lane_frame: str, planner: str = "lat_planner") -> None:
+    def __init__(
+        self,
+        reliable: bool,
+        lane_frame: str,
+        planner: str = "lat_planner",
+        plan_points: int = 0,
+    ) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry, Path
@@ -82,6 +88,17 @@ class VehicleStack:
             ),
             10,
         )
+        self.statuses: list[dict[str, str]] = []  # the planner's ~/cycle_status values
+        self.node.create_subscription(
+            DiagnosticArray,
+            f"{planner}/cycle_status",
+            lambda m: self.statuses.extend({kv.key: kv.value for kv in s.values} for s in m.status),
+            10,
+        )
+        self.plan_points = plan_points
+        if plan_points:  # a longitudinal planner: points 0.5 s apart at 10 Hz
+            self.plan_pub = self.node.create_publisher(JointTrajectory, "longitudinal_plan", qos)
+            self.node.create_timer(0.1, self._publish_plan)
         self.node.create_timer(ODOM_PERIOD_S, self._publish_odom)
         self.node.create_timer(LANE_PERIOD_S, self._capture_lane)
         self.node.create_timer(0.005, self._deliver_lanes)
@@ -111,6 +128,24 @@ class VehicleStack:
         msg.twist.twist.linear.x = SPEED_MPS
         msg.twist.twist.angular.z = SPEED_MPS / RADIUS_M
         self.odom_pub.publish(msg)
+
+    def _publish_plan(self) -> None:
+        """Constant speed, ``plan_points`` points 0.5 s apart (not the planner's N+1 at Ts)."""
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+        now_ns, _ = self._now()
+        msg = JointTrajectory()
+        self._stamp(msg.header.stamp, now_ns)
+        msg.joint_names = ["arc_length"]
+        for i in range(self.plan_points):
+            point = JointTrajectoryPoint()
+            point.positions = [SPEED_MPS * 0.5 * i]
+            point.velocities = [SPEED_MPS]
+            point.time_from_start.sec, point.time_from_start.nanosec = divmod(
+                i * 500_000_000, 10**9
+            )
+            msg.points.append(point)
+        self.plan_pub.publish(msg)
 
     def _capture_lane(self) -> None:
         """The lane centre (the circle) as the camera sees it now: 2 m apart from 10 m
@@ -260,3 +295,32 @@ def test_a_signal_while_it_plans_ends_it_cleanly(signal_name: str, session_domai
         assert code == 0, (attempt, log)
         assert waited < 2.0, (attempt, waited)
         assert "Traceback" not in log, (attempt, log)
+
+
+@pytest.mark.parametrize(
+    ("plan_points", "lane_frame", "speed_source", "lane_source"),
+    [
+        (0, "base_link", "constant_speed", "vehicle_frame"),
+        (8, "odom", "longitudinal_plan", "odom_frame"),
+    ],
+)
+def test_the_cycle_status_names_the_sources(
+    timer_planner: object, plan_points: int, lane_frame: str, speed_source: str, lane_source: str
+) -> None:
+    """A plan of 8 points 0.5 s apart is resampled and used; without one, constant speed."""
+    stack = VehicleStack(False, lane_frame, plan_points=plan_points)
+    try:
+        deadline = time.monotonic() + 30.0
+        while stack.odom_pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "the planner did not connect"
+            stack.executor.spin_once(timeout_sec=0.05)
+        stack.run(1.5)
+    finally:
+        stack.close()
+    planned = [v for v in stack.statuses if "solve_time_s" in v][-5:]
+    assert len(planned) == 5, stack.statuses[-3:]
+    for values in planned:
+        assert values["speed_source"] == speed_source, values
+        assert values["lane_source"] == lane_source, values
+        assert values["curvature_rate_source"] == "previous_plan", values
+        assert float(values["cycle_time_s"]) > 0.0
