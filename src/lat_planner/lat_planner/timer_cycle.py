@@ -110,7 +110,8 @@ def lane_in_odom_frame(
     pose = history.pose_at(stamp_ns)
     c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
     rotation = np.array([[c, -s], [s, c]])
-    return points_xy @ rotation.T + np.array([pose.x_m, pose.y_m])
+    moved: NDArray[np.float64] = points_xy @ rotation.T + np.array([pose.x_m, pose.y_m])
+    return moved
 
 
 def resample_longitudinal_plan(

@@ -69,7 +69,7 @@ import os
 import sys
 import time
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import fields
 from typing import Any, NoReturn
 
@@ -374,7 +374,7 @@ class PlannerNode(LifecycleNode):
             self.create_subscription(
                 message_class(topic),
                 topic.name,
-                lambda data, t=topic: self._on_raw(t, data),
+                self._input_callback(topic),
                 topic_qos(topic, self.mode),
                 raw=True,
             )
@@ -386,6 +386,9 @@ class PlannerNode(LifecycleNode):
             self.get_logger().error(f"configure: the solver does not plan a straight lane: {err}")
             return TransitionCallbackReturn.FAILURE
         return TransitionCallbackReturn.SUCCESS
+
+    def _input_callback(self, topic: Topic) -> Callable[[bytes], None]:
+        return lambda data: self._on_raw(topic, data)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Publishers enabled, cycles start (timer mode: the planning timer)."""
