@@ -190,7 +190,7 @@ def _patch_planner(stages: Stages) -> None:
 
     from lat_planner import frenet_state, lane_geometry
 
-    stages.patch(node.PlannerNode, "_on_raw", lambda _s, topic, _n, _d: f"callback {topic}")
+    stages.patch(node.PlannerNode, "_on_raw", lambda _s, topic, _d: f"callback {topic.name}")
     stages.patch(topics.CdrReader, "__call__", _topic_of_reader)
     stages.patch(node, "decode_lane_model", "lane_model message -> points")
     stages.patch(node.PlannerNode, "_read_lane_ahead", "read lane ahead (at odom)")
