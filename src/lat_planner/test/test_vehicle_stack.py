@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -230,7 +231,8 @@ def test_a_vehicle_stack_gets_plans_of_the_circle(
         stack.close()
     settled = begin + SETTLE_S
     window = [k for t, k in stack.trajectories if settled <= t < settled + MEASURE_S]
-    assert len(window) >= 8 * MEASURE_S, (len(window), stack.summaries[-3:])
+    skipped = Counter(v["reason"] for v in stack.statuses if "reason" in v)
+    assert len(window) >= 8 * MEASURE_S, (len(window), skipped, stack.summaries[-3:])
     for kappa in window:
         along = kappa[10:31]
         assert len(along) == 21

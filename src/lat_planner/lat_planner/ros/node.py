@@ -38,6 +38,8 @@ time t,
   odometry's ``child_frame_id`` (e.g. ``base_link``) at its own stamp, moved into
   ``odom`` with the odometry pose interpolated at that stamp from the last
   ``odom_history`` seconds (:func:`lat_planner.timer_cycle.lane_in_odom_frame`);
+  a lane stamped after the newest odometry cannot be moved yet: the one moved before
+  is used while it is at most ``max_lane_age`` old;
 * speed profile: the newest ``longitudinal_plan`` at most ``max_plan_age`` old,
   resampled to N+1 points at Ts from t (any number of points, any spacing:
   :func:`lat_planner.timer_cycle.resample_longitudinal_plan`), else a
@@ -808,6 +810,10 @@ class PlannerNode(LifecycleNode):
         try:
             points = lane_in_odom_frame(lane.points_xy, lane.stamp_ns, self._history)
         except InputError as err:
+            # Stamped after the newest odometry (a late odometry message): the lane moved
+            # into odom before, while it is fresh enough, rather than no plan.
+            if kept is not None and now_ns - kept[0].stamp_ns <= self._max_lane_age_ns:
+                return kept[0], kept[1], LANE_MOVED
             message = f"{name} at stamp {stamp_text(lane.stamp_ns)}: {err}"
             raise _SkipError("lane_no_pose", message) from err
         self._lane_in_odom = (lane, points)
