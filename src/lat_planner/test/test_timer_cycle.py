@@ -164,3 +164,15 @@ def test_advance_is_eq_1_along_the_heading() -> None:
     assert math.hypot(on_circle.x_m - truth.x_m, on_circle.y_m - truth.y_m) < 2e-3
     assert on_circle.yaw_rad == pytest.approx(truth.yaw_rad, abs=1e-12)
     assert advance_motion(motion, 1e-4, 0.0, T0).motion is motion
+
+
+def test_the_previous_plans_input_is_held_over_its_step() -> None:
+    from lat_planner.frenet_state import PreviousPlan
+
+    plan = PreviousPlan(T0, 0.1, np.zeros(4), np.array([1.0, 2.0, 3.0]))
+    assert plan.curvature_accel_at(T0) == 1.0
+    assert plan.curvature_accel_at(T0 + 150 * MS) == 2.0
+    assert plan.curvature_accel_at(T0 + 299 * MS) == 3.0
+    assert plan.curvature_accel_at(T0 + 300 * MS) == 0.0  # beyond its inputs
+    assert plan.curvature_accel_at(T0 - 1) == 0.0
+    assert PreviousPlan(T0, 0.1, np.zeros(4)).curvature_accel_at(T0) == 0.0
