@@ -157,9 +157,9 @@ def test_invalid_values_are_rejected_with_a_reason_and_change_nothing(
 
 class _Listener:
     """A node of its own that publishes anything on the planner's topics and collects
-    its ``/diagnostics`` statuses."""
+    its per-cycle statuses (``~/cycle_status``, or ``topic``)."""
 
-    def __init__(self, namespace: str = "/") -> None:
+    def __init__(self, namespace: str = "/", topic: str = "/lat_planner/cycle_status") -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from lat_sim.ros import sim_node
@@ -168,8 +168,9 @@ class _Listener:
         self.node = rclpy.create_node("listener", namespace=namespace, context=self.context)
         self.statuses: list[object] = []
         self.node.create_subscription(
-            DiagnosticArray, "/diagnostics", lambda m: self.statuses.extend(m.status), 100
+            DiagnosticArray, topic, lambda m: self.statuses.extend(m.status), 100
         )
+        self.topic = topic
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -177,8 +178,8 @@ class _Listener:
         import time
 
         end = time.monotonic() + timeout_s
-        while self.node.count_publishers("/diagnostics") < 1:
-            assert time.monotonic() < end, "nobody publishes /diagnostics"
+        while self.node.count_publishers(self.topic) < 1:
+            assert time.monotonic() < end, f"nobody publishes {self.topic}"
             self.executor.spin_once(timeout_sec=0.05)
         self.spin(0.5)
 
@@ -283,6 +284,43 @@ def test_diagnostics_status_is_named_after_the_node_and_says_the_sources(
     values = {kv.key: kv.value for kv in ok[-1].values}
     assert values["curvature_rate_source"] == "accel"
     assert float(values["solve_time_s"]) > 0 and values["lane_stamp"]
+    assert float(values["cycle_time_s"]) >= float(values["solve_time_s"])
+
+
+def test_diagnostics_gets_a_summary_about_once_a_second(sim: object, comma_section: object) -> None:
+    listener = _Listener(topic="/diagnostics")
+    try:
+        listener.wait_for_diagnostics()
+        start = len(listener.statuses)
+        sim.run_section(comma_section, max_steps=20, first_retry_s=0.5)
+        listener.spin(2.2)
+        summaries = [s for s in listener.statuses[start:] if s.name == "/lat_planner"]
+    finally:
+        listener.close()
+    assert 1 <= len(summaries) <= 4, len(summaries)
+    values = [{kv.key: kv.value for kv in s.values} for s in summaries]
+    assert all(v["cycle_mode"] == "lockstep" for v in values)
+    assert sum(int(v["cycles_planned"]) for v in values) >= 19
+    assert all(s.level == b"\x00" for s in summaries), [s.message for s in summaries]
+
+
+def test_a_lane_of_too_many_poses_is_refused_with_the_reason(planner: object) -> None:
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+
+    listener = _Listener()
+    try:
+        publisher = listener.node.create_publisher(Path, "lane_model", 10)
+        listener.wait_for_subscribers([publisher])
+        msg = Path()
+        msg.header.frame_id = "odom"
+        msg.poses = [PoseStamped() for _ in range(10_001)]
+        publisher.publish(msg)
+        listener.spin(1.0)
+        messages = [s.message for s in listener.statuses]
+    finally:
+        listener.close()
+    assert any("10001 poses, more than max_lane_points = 10000" in m for m in messages), messages
 
 
 def test_two_planners_in_two_namespaces_never_see_each_other(
@@ -411,6 +449,10 @@ def test_start_up_settings_cannot_change_while_running(sim: object) -> None:
     [
         (["--ros-args", "-p", "qp_solver:=cplex"], "qp_solver must be one of osqp, riccati"),
         (["--ros-args", "--params-file", "/nonexistent.yaml"], "error"),
+        (["--ros-args", "-p", "w_heding:=1.0"], "unknown parameter(s) w_heding"),
+        (["--ros-args", "-p", "cycle_mode:=fast"], "cycle_mode must be one of lockstep, timer"),
+        (["--ros-args", "-p", "max_lane_points:=1"], "max_lane_points"),
+        (["--ros-args", "-p", "max_odom_age:=-1.0"], "max_odom_age"),
     ],
 )
 def test_bad_start_up_is_one_line(args: list[str], message: str, session_domain_id: int) -> None:
@@ -613,3 +655,64 @@ def test_a_signal_while_the_node_starts_is_a_quiet_stop(session_domain_id: int) 
     for code, err in outcomes:
         assert "Traceback" not in err, err
         assert code in (0, -signal.SIGTERM), err
+
+
+def test_lifecycle_transitions_through_the_standard_services(
+    default_params: Path, comma_section: object
+) -> None:
+    """autostart:=false waits unconfigured; configure / activate / deactivate / cleanup /
+    shutdown through lifecycle_msgs services; it plans only while active."""
+    import time
+
+    import rclpy
+    from lat_planner.ros.launch import start_planner
+    from lat_sim.ros import sim_node
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    process = start_planner(default_params, namespace="/managed", parameters={"autostart": "false"})
+    context = sim_node.init_context()
+    try:
+        node = sim_node.SimNode(context=context, namespace="/managed")
+        get_state = node.create_client(GetState, "/managed/lat_planner/get_state")
+        change_state = node.create_client(ChangeState, "/managed/lat_planner/change_state")
+        assert get_state.wait_for_service(timeout_sec=30.0), process.exit_reason()
+        assert change_state.wait_for_service(timeout_sec=30.0)
+
+        def call(client: object, request: object) -> object:
+            future = client.call_async(request)  # type: ignore[attr-defined]
+            node._spinner.spin_until_future_complete(future, timeout_sec=30.0)
+            assert future.done(), "no answer"
+            return future.result()
+
+        def state() -> str:
+            return call(get_state, GetState.Request()).current_state.label
+
+        def transition(transition_id: int) -> None:
+            assert call(
+                change_state, ChangeState.Request(transition=Transition(id=transition_id))
+            ).success
+
+        assert state() == "unconfigured"
+        transition(Transition.TRANSITION_CONFIGURE)
+        assert state() == "inactive"
+        started = time.monotonic()
+        with pytest.raises(sim_node.ReplayError, match=r"active \(it is inactive\)"):
+            node.wait_for_planner(1.0)
+        assert time.monotonic() - started < 10.0
+        transition(Transition.TRANSITION_ACTIVATE)
+        assert state() == "active"
+        node.wait_for_planner(30.0)
+        run = node.run_section(comma_section, max_steps=5, first_retry_s=0.5)
+        assert run.trajectories.shape[0] == 4
+        transition(Transition.TRANSITION_DEACTIVATE)
+        assert state() == "inactive"
+        transition(Transition.TRANSITION_CLEANUP)
+        assert state() == "unconfigured"
+        transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+        assert state() == "finalized"
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        process.close()
+    assert process.poll() in (None, 0), process.exit_reason()

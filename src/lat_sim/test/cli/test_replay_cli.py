@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -61,6 +62,7 @@ def test_replay_cost_equals_evaluate_and_records_a_bag(
     with Reader(out_bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         lanes = len(set(comma_section.geometry.lane_of_row[: rows - 1].tolist()))
+    counts.pop("/diagnostics", None)  # the planner's summaries, about 1 Hz: maybe none
     assert counts == {
         "/lat_sim/centreline": 1,
         "/odom": rows - 1,
@@ -68,7 +70,7 @@ def test_replay_cost_equals_evaluate_and_records_a_bag(
         "/lane_model": lanes,
         "/longitudinal_plan": rows - 1,
         "/lat_planner/trajectory": rows - 1,
-        "/diagnostics": rows - 1,
+        "/lat_planner/cycle_status": rows - 1,
         "/tf": rows - 1,
     }
 
@@ -83,7 +85,8 @@ def test_replay_without_a_planner_fails_with_one_line(session_domain_id: int) ->
         env={**os.environ, "ROS_DOMAIN_ID": str(session_domain_id + 102)},
     )
     assert result.returncode == 1
-    assert result.stderr.count("\n") == 1 and "no planner within 1 s" in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert re.search(r"no planner within 1\.\d s", result.stderr), result.stderr
 
 
 def test_bad_rate_is_rejected_before_ros_starts(capsys: pytest.CaptureFixture) -> None:
@@ -120,3 +123,40 @@ def test_sections_one_planner_cannot_run_are_refused_before_ros_starts(
     err = capsys.readouterr().err
     assert info.value.code == 1 and err.count("\n") == 1
     assert f"sections {a.name} and {b.name} differ in their {what}" in err
+
+
+@pytest.mark.parametrize(("signal_name", "code"), [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_while_waiting_ends_replay_in_one_line(
+    signal_name: str, code: int, session_domain_id: int
+) -> None:
+    """Once the replay's node is up (waiting for a planner that never comes), SIGINT
+    exits 130 and SIGTERM 143, within 2 s, with one line and no traceback."""
+    import signal
+    import time
+
+    import rclpy
+    from lat_sim.ros import sim_node
+
+    env = {**os.environ, "ROS_DOMAIN_ID": str(session_domain_id)}
+    command = [str(replay_executable()), str(COMMA_BAG), "--dcfp", SET_A]
+    command += ["--connect-timeout", "60", "--ros-args", "-r", "__ns:=/signalled"]
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=env)
+    context = sim_node.init_context()
+    try:
+        node = rclpy.create_node("watcher", context=context)
+        deadline = time.monotonic() + 60.0
+        while node.count_publishers("/signalled/odom") < 1:
+            assert process.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(0.3)
+        process.send_signal(getattr(signal, signal_name))
+        sent = time.monotonic()
+        _, stderr = process.communicate(timeout=10)
+        waited = time.monotonic() - sent
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == code, stderr
+    assert waited < 2.0 and stderr.count("\n") == 1 and "Traceback" not in stderr, stderr

@@ -31,7 +31,6 @@ from typing import Protocol
 import numpy as np
 from lat_planner.qp_solver import OsqpSolver
 from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
-from lat_sim.closed_loop.cost import settle_rows
 from lat_sim.closed_loop.driving_dynamics import OFFSET_LIMIT_M, section_dynamics, settled
 from lat_sim.closed_loop.evaluation import section_cost
 from lat_sim.closed_loop.ride_limits import RIDE_SUMS, figures_from_sums, sums_of_drive
@@ -40,6 +39,7 @@ from lat_sim.closed_loop.simulation import simulate_section
 from lat_sim.errors import SimError
 from numpy.typing import NDArray
 
+from lat_tuner.backends.settle import check_settle
 from lat_tuner.errors import BackendError
 
 BACKENDS = ("inprocess", "reference", "dask", "ros")
@@ -162,21 +162,6 @@ class ReferenceBackend:
 
     def close(self) -> None:
         pass
-
-
-def check_settle(sections: Sequence[PreparedSection], settle_s: float) -> list[int]:
-    """The rows J leaves out per section; BackendError naming a section left without rows."""
-    try:
-        first_rows = [settle_rows(settle_s, s.ts) for s in sections]
-    except ValueError as err:
-        raise BackendError(f"--settle: {err}") from err
-    for section, first in zip(sections, first_rows, strict=True):
-        if first > section.steps - 2:
-            raise BackendError(
-                f"--settle {settle_s:g} s leaves no row of section {section.name!r} "
-                f"({section.steps} rows of {section.ts:g} s): give a shorter settle time"
-            )
-    return first_rows
 
 
 def check_backend_options(name: str, scheduler: str | None, workers: int | None) -> None:

@@ -64,7 +64,7 @@ class RosBackend:
         self.dcfp = dcfp
         self.steps_per_candidate = sum(s.steps - 1 for s in self.sections)
         self.timeout_s = timeout_s
-        from lat_tuner.backends.base import check_settle
+        from lat_tuner.backends.settle import check_settle
 
         self.first_rows = check_settle(self.sections, settle_s)
         settings = planner_parameters_for(self.sections)
