@@ -67,6 +67,24 @@ Continuation (where a lane path ends before the arc lengths asked for):
   a horizon.
 
 Arc lengths outside those limits are reported as not valid (NaN values).
+
+What is read of a path, and what is refused (each refusal a
+:class:`LaneGeometryError` whose ``reason`` says why, so that callers can drop the
+estimate and count it):
+
+* a path whose points stop advancing along the vehicle's heading with a smooth
+  turn (a lane turning by more than 90 degrees from the vehicle's heading within
+  its view: an on-ramp, a hairpin) is read up to where its chords turn by more
+  than ``MAX_PART_HEADING_RAD`` (45 degrees) from the vehicle's heading
+  (``LanePath.read_in_part``) and continued beyond as beyond any path's end. A
+  path that advances all along is read whole, as it always was;
+* refused: fewer than ``min_points`` distinct points (``too_few_points``), or
+  fewer before the path turns back (``turns_back``); a point that is not finite
+  (``not_finite``); a point that steps back with a turn of more than
+  ``MAX_POINT_TURN_RAD`` between the chords on either side of it (``out_of_order``:
+  no road turns so sharply between two samples, the points are out of order or
+  reversed); a foot that Newton's method does not find (``no_foot``, from
+  :meth:`LanePath.foot`).
 """
 
 from __future__ import annotations
@@ -83,6 +101,7 @@ from scipy.interpolate import PPoly, make_lsq_spline
 from lat_planner.errors import PlannerError
 
 __all__ = [
+    "MAX_POINT_TURN_RAD",
     "Foot",
     "LaneGeometryError",
     "LanePath",
@@ -103,10 +122,30 @@ _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(8)
 _NEWTON_STEPS = 1
 _FOOT_MAX_STEPS = 20
 _FOOT_TOLERANCE_M = 1e-10
+# A step back after a turn of more than this between the chords either side of a point is
+# a point out of order, not a lane turning back: a lane sampled every metre or two turns by
+# 2 / R rad per point, 8 degrees at R = 15 m; 60 degrees is a 2 m radius at 2 m spacing.
+MAX_POINT_TURN_RAD = math.pi / 3
+# Of a lane that turns back, the part read: up to where its chords turn by more than this
+# from the vehicle's heading. Near 90 degrees y(x) is steep, and the fit of the steep end
+# spoils the whole path (a 15 m circle read to 85 degrees: kappa off by 7x at its start);
+# read to 45 degrees, circles of 15 m and 50 m radius come out within 30 % in kappa and
+# 0.016 rad in heading (test_lane_geometry).
+MAX_PART_HEADING_RAD = math.pi / 4
 
 
 class LaneGeometryError(PlannerError, ValueError):
-    """A lane path cannot be read: too few points, out of order, not finite, bad options."""
+    """A lane path cannot be read: too few points, out of order, not finite, bad options.
+
+    Attributes:
+        reason: why, as a short key (module docstring): ``too_few_points``,
+            ``turns_back``, ``not_finite``, ``out_of_order``, ``no_foot``, ``shape``
+            (not a (P, 2) array or a bad vehicle frame) or ``options``.
+    """
+
+    def __init__(self, message: str, reason: str = "options") -> None:
+        super().__init__(message)
+        self.reason = reason
 
 
 @dataclass(frozen=True)
@@ -158,7 +197,7 @@ class LaneReaderOptions:
         ]
         for message, ok in checks:
             if not ok:
-                raise LaneGeometryError(f"lane reader options: {message}")
+                raise LaneGeometryError(f"lane reader options: {message}", "options")
 
 
 class Foot(NamedTuple):
@@ -200,7 +239,9 @@ class LanePath:
     them and the continuation cubic as a last piece after them.
 
     Attributes:
-        length_m: arc length of the fitted lane from its first to its last point, m.
+        length_m: arc length of the fitted lane from its first to its last point read, m.
+        read_in_part: the path turns back, and only its points up to there were read
+            (module docstring).
     """
 
     def __init__(
@@ -210,7 +251,9 @@ class LanePath:
         x: NDArray[np.float64],
         y: NDArray[np.float64],
         options: LaneReaderOptions,
+        read_in_part: bool = False,
     ) -> None:
+        self.read_in_part = read_in_part
         self._origin = origin_xy
         self._yaw = yaw_rad
         self._rotation = _rotation(yaw_rad)
@@ -311,7 +354,9 @@ class LanePath:
         """
         p = self.to_vehicle_frame(point_xy)
         if p.shape != (2,) or not np.isfinite(p).all():
-            raise LaneGeometryError(f"point must be 2 finite coordinates, got {point_xy!r}")
+            raise LaneGeometryError(
+                f"point must be 2 finite coordinates, got {point_xy!r}", "shape"
+            )
         # Newton's method on (curve(x) - point) . (1, y'(x)) = 0 from the point's own x
         # (a lane is a graph over x, so that is within |d sin(angle)| of the foot).
         px, py = float(p[0]), float(p[1])
@@ -325,7 +370,8 @@ class LanePath:
         else:
             raise LaneGeometryError(
                 f"no foot on the lane for point {np.asarray(point_xy).tolist()}: Newton's "
-                f"method did not converge in {_FOOT_MAX_STEPS} steps (last step {step:.3g} m)"
+                f"method did not converge in {_FOOT_MAX_STEPS} steps (last step {step:.3g} m)",
+                "no_foot",
             )
         y, slope, _ = self._local(xf)
         normal = np.array([-slope, 1.0]) / math.hypot(slope, 1.0)  # left of the lane
@@ -417,21 +463,26 @@ def read_lane(
     """Fit a lane path (P, 2 points in ``odom``, ordered along the lane) in the vehicle frame
     at ``origin_xy`` with heading ``yaw_rad`` (rad, in ``odom``).
 
-    Raises LaneGeometryError for fewer than ``options.min_points`` distinct
-    points, non-finite values, or points that do not advance along the
-    vehicle's heading (out of order, reversed, or a lane turning by more than
-    90 degrees from it).
+    A path that turns back smoothly (by more than 90 degrees from the vehicle's heading)
+    is read up to its last point ahead of the one before (module docstring).
+
+    Raises LaneGeometryError (its ``reason``: module docstring) for fewer than
+    ``options.min_points`` distinct points (also before the path turns back), non-finite
+    values, or points out of order or reversed.
     """
     points = np.asarray(points_xy, dtype=np.float64)
     origin = np.asarray(origin_xy, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 2:
-        raise LaneGeometryError(f"lane points must have shape (P, 2), got {points.shape}")
+        raise LaneGeometryError(f"lane points must have shape (P, 2), got {points.shape}", "shape")
     bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
     if bad.size:
-        raise LaneGeometryError(f"lane point {bad[0]} is not finite: {points[bad[0]].tolist()}")
+        raise LaneGeometryError(
+            f"lane point {bad[0]} is not finite: {points[bad[0]].tolist()}", "not_finite"
+        )
     if origin.shape != (2,) or not np.isfinite(origin).all() or not math.isfinite(yaw_rad):
         raise LaneGeometryError(
-            f"vehicle frame must be a finite position (2,) and yaw, got {origin_xy!r}, {yaw_rad!r}"
+            f"vehicle frame must be a finite position (2,) and yaw, got {origin_xy!r}, {yaw_rad!r}",
+            "shape",
         )
     index = np.arange(points.shape[0])
     if points.shape[0]:
@@ -441,16 +492,43 @@ def read_lane(
     if points.shape[0] < options.min_points:
         raise LaneGeometryError(
             f"lane path has {points.shape[0]} distinct point(s), "
-            f"needs at least {options.min_points}"
+            f"needs at least {options.min_points}",
+            "too_few_points",
         )
     local = (points - origin) @ _rotation(yaw_rad)
     advance = np.diff(local[:, 0])
     back = np.flatnonzero(advance <= 0.0)
     if back.size:
         j = int(back[0])
-        raise LaneGeometryError(
+        where = (
             f"lane point {index[j + 1]} does not lie ahead of point {index[j]} along the "
-            f"vehicle heading {yaw_rad:.4f} rad (moves {advance[j]:+.3f} m): points out of "
-            "order or reversed, or the lane turns by more than 90 degrees"
+            f"vehicle heading {yaw_rad:.4f} rad (moves {advance[j]:+.3f} m)"
         )
+        if j == 0 or _turn_rad(local[j - 1], local[j], local[j + 1]) > MAX_POINT_TURN_RAD:
+            raise LaneGeometryError(
+                f"{where}: points out of order or reversed (a turn of more than "
+                f"{math.degrees(MAX_POINT_TURN_RAD):.0f} degrees between two chords)",
+                "out_of_order",
+            )
+        # The lane turns by more than 90 degrees from the vehicle's heading: its part up
+        # to where it turns by MAX_PART_HEADING_RAD is read (the constant says why).
+        chords = np.diff(local[: j + 1], axis=0)
+        steep = np.abs(np.arctan2(chords[:, 1], chords[:, 0])) > MAX_PART_HEADING_RAD
+        read = int(np.argmax(steep)) + 1 if steep.any() else j + 1
+        if read < options.min_points:
+            raise LaneGeometryError(
+                f"{where}: the lane turns back, and {read} distinct point(s) lie within "
+                f"{math.degrees(MAX_PART_HEADING_RAD):.0f} degrees of the vehicle heading, "
+                f"too few to read (needs {options.min_points})",
+                "turns_back",
+            )
+        return LanePath(origin, float(yaw_rad), local[:read, 0], local[:read, 1], options, True)
     return LanePath(origin, float(yaw_rad), local[:, 0], local[:, 1], options)
+
+
+def _turn_rad(
+    before: NDArray[np.float64], at: NDArray[np.float64], after: NDArray[np.float64]
+) -> float:
+    """The angle (rad, in [0, pi]) between the chords ``before -> at`` and ``at -> after``."""
+    a, b = at - before, after - at
+    return abs(math.atan2(float(a[0] * b[1] - a[1] * b[0]), float(a @ b)))

@@ -366,3 +366,62 @@ def test_continuation_fit_is_numpys_polyfit_to_the_bit() -> None:
         x[-1] = 0.0
         y = rng.normal(0.0, 2.0, size)
         np.testing.assert_array_equal(_polyfit(x, y, 3), polynomial.polyfit(x, y, 3))
+
+
+@pytest.mark.parametrize(
+    ("points", "reason"),
+    [
+        (np.zeros((3, 2)), "too_few_points"),
+        (np.array([[0.0, 0], [1, 0], [np.nan, 0], [2, 0], [4, 0]]), "not_finite"),
+        (np.array([[0.0, 0], [1, 0], [3, 0], [2, 0], [4, 0]]), "out_of_order"),
+        (np.zeros((5, 3)), "shape"),
+    ],
+)
+def test_a_refusal_names_its_reason(points: np.ndarray, reason: str) -> None:
+    with pytest.raises(LaneGeometryError) as caught:
+        read_lane(points, [0.0, 0.0], 0.0)
+    assert caught.value.reason == reason
+
+
+def circle_points(radius_m: float, turn_rad: float, spacing_m: float = 2.0) -> np.ndarray:
+    """A lane turning left on a circle from (0, 0), heading 0, through ``turn_rad``."""
+    phi = np.arange(0.0, turn_rad, spacing_m / radius_m)
+    return radius_m * np.column_stack([np.sin(phi), 1.0 - np.cos(phi)])
+
+
+def test_a_lane_turning_back_is_read_up_to_where_it_turns() -> None:
+    # An on-ramp loop: 15 m radius through 200 degrees, seen from the vehicle at its start.
+    points = circle_points(15.0, math.radians(200.0))
+    chords = np.diff(points, axis=0)
+    within = int(np.argmax(np.arctan2(chords[:, 1], chords[:, 0]) > math.pi / 4)) + 1
+    lane = read_lane(points, [0.0, 0.0], 0.0)
+    assert lane.read_in_part
+    prefix = read_lane(points[:within], [0.0, 0.0], 0.0)
+    assert not prefix.read_in_part
+    # The part read is the prefix read as such, to the bit.
+    sigma = np.linspace(-2.0, 30.0, 31)
+    for got, want in zip(lane.reference(sigma), prefix.reference(sigma), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert lane.foot([1.0, 0.2]) == prefix.foot([1.0, 0.2])
+    assert lane.length_m == pytest.approx(15.0 * math.pi / 4, abs=2.0)
+
+
+@pytest.mark.parametrize("radius_m", [15.0, 50.0])
+def test_the_part_read_of_a_lane_turning_back_is_accurate(radius_m: float) -> None:
+    lane = read_lane(circle_points(radius_m, math.radians(270.0)), [0.0, 0.0], 0.0)
+    assert lane.read_in_part
+    sigma = np.linspace(0.0, lane.length_m, 20)
+    read = lane.reference(sigma)
+    np.testing.assert_allclose(read.curvature_1pm, 1 / radius_m, rtol=0.3)
+    np.testing.assert_allclose(read.heading_rad, sigma / radius_m, atol=0.016)
+
+
+def test_a_lane_readable_whole_is_not_read_in_part() -> None:
+    assert not read_lane(circle_points(15.0, math.radians(80.0)), [0.0, 0.0], 0.0).read_in_part
+
+
+def test_a_lane_turning_back_before_it_has_enough_points_is_refused() -> None:
+    points = circle_points(3.0, math.radians(150.0), spacing_m=1.0)  # 45 degrees in 3 points
+    with pytest.raises(LaneGeometryError, match=r"turns back, and 3 distinct point\(s\)") as caught:
+        read_lane(points, [0.0, 0.0], 0.0)
+    assert caught.value.reason == "turns_back"
