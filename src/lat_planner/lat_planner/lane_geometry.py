@@ -130,7 +130,7 @@ MAX_POINT_TURN_RAD = math.pi / 3
 # from the vehicle's heading. Near 90 degrees y(x) is steep, and the fit of the steep end
 # spoils the whole path (a 15 m circle read to 85 degrees: kappa off by 7x at its start);
 # read to 45 degrees, circles of 15 m and 50 m radius come out within 30 % in kappa and
-# 0.016 rad in heading (test_lane_geometry).
+# 0.025 rad in heading, the worst at the last point (test_lane_geometry).
 MAX_PART_HEADING_RAD = math.pi / 4
 
 

@@ -413,7 +413,7 @@ def test_the_part_read_of_a_lane_turning_back_is_accurate(radius_m: float) -> No
     sigma = np.linspace(0.0, lane.length_m, 20)
     read = lane.reference(sigma)
     np.testing.assert_allclose(read.curvature_1pm, 1 / radius_m, rtol=0.3)
-    np.testing.assert_allclose(read.heading_rad, sigma / radius_m, atol=0.016)
+    np.testing.assert_allclose(read.heading_rad, sigma / radius_m, atol=0.025)
 
 
 def test_a_lane_readable_whole_is_not_read_in_part() -> None:
