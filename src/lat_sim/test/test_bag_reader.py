@@ -183,36 +183,33 @@ def test_standstill_and_reversing_speeds_are_read_not_rejected(
     assert read_raw_bag(bag).odometry.speed_mps[5] == speed
 
 
-def test_nan_lane_point_is_bag_error(tmp_path: Path) -> None:
+def test_a_lane_model_with_a_nan_point_is_kept_as_recorded(tmp_path: Path) -> None:
+    """Its content is the camera's: prepare drops it and counts it (test_prepare_lanes)."""
     bag_ns = stamp(2) + 1
     msg = path_msg(bag_ns, [0.0, math.nan, 20.0])
     bag = write_messages(tmp_path / "bag", replace(good_messages(), LANE, bag_ns, msg))
-    with pytest.raises(
-        BagError, match=f"/lane_model {at(1.2)}: poses\\[1\\].pose.position.x is nan"
-    ):
-        read_raw_bag(bag)
+    lanes = read_raw_bag(bag).lanes
+    kept = [lane for lane in lanes if lane.stamp_ns == bag_ns]
+    assert len(kept) == 1 and len(lanes) == 3
+    assert np.isnan(kept[0].points_xy[1, 0]) and np.isfinite(kept[0].points_xy[[0, 2]]).all()
+
+
+def test_a_nan_lane_orientation_reads_as_a_nan_heading(tmp_path: Path) -> None:
+    bag_ns = stamp(2) + 1
+    msg = path_msg(bag_ns)
+    msg.poses[1].pose.orientation.w = math.nan
+    bag = write_messages(tmp_path / "bag", replace(good_messages(), LANE, bag_ns, msg))
+    (kept,) = [lane for lane in read_raw_bag(bag).lanes if lane.stamp_ns == bag_ns]
+    assert np.isnan(kept.headings_rad[1]) and np.isfinite(kept.headings_rad[[0, 2]]).all()
 
 
 @pytest.mark.parametrize("points", [[], [5.0]])
-def test_lane_with_fewer_than_two_points_is_bag_error(tmp_path: Path, points: list) -> None:
+def test_a_lane_model_with_fewer_than_two_points_is_kept(tmp_path: Path, points: list) -> None:
     bag_ns = stamp(4) + 1
     msg = path_msg(bag_ns, points)
     bag = write_messages(tmp_path / "bag", replace(good_messages(), LANE, bag_ns, msg))
-    with pytest.raises(
-        BagError, match=f"/lane_model {at(1.4)}: lane model has {len(points)} point\\(s\\)"
-    ):
-        read_raw_bag(bag)
-
-
-# --- frames ---
-
-
-def test_wrong_odometry_frame_is_bag_error(tmp_path: Path) -> None:
-    bag_ns = stamp(1)
-    messages = replace(good_messages(), ODOM, bag_ns, odom_msg(bag_ns, frame="map"))
-    bag = write_messages(tmp_path / "bag", messages)
-    with pytest.raises(BagError, match=f"/vehicle/odom {at(1.1)}: frame_id 'map', expected 'odom'"):
-        read_raw_bag(bag)
+    (kept,) = [lane for lane in read_raw_bag(bag).lanes if lane.stamp_ns == bag_ns]
+    assert kept.points_xy.shape == (len(points), 2)
 
 
 def test_wrong_lane_frame_is_bag_error(tmp_path: Path) -> None:

@@ -246,16 +246,23 @@ def test_lanes_starting_farther_ahead_than_continued_are_cut() -> None:
         prepare_drive(camera_drive(12.0, 15.0, 100.0), "ahead")
 
 
-def test_unreadable_lane_names_drive_topic_and_stamp() -> None:
+def test_an_unreadable_lane_is_dropped_naming_drive_topic_and_stamp() -> None:
+    """Before issue 21 a reversed lane model failed the drive; now it is dropped, counted
+    and named, and its rows plan with the lane model before it (0.1 s older)."""
     drive = camera_drive(12.0, 0.0, 60.0)
     bad = drive.lanes[3]
     lanes = list(drive.lanes)
     lanes[3] = LaneModel(bad.stamp_ns, bad.points_xy[::-1].copy(), bad.headings_rad)
-    with pytest.raises(
-        PrepareError,
-        match=rf"reversed: topic /lanes at stamp {stamp_text(bad.stamp_ns)}: .*reversed",
-    ):
-        prepare_drive(RawDrive(drive.odometry, lanes, [], None), "reversed", lane_topic="/lanes")
+    prepared = prepare_drive(
+        RawDrive(drive.odometry, lanes, [], None), "reversed", lane_topic="/lanes"
+    )
+    assert prepared.dropped_lane_models == {"out_of_order": 1}
+    example = prepared.dropped_lane_examples["out_of_order"]
+    assert example.startswith(f"reversed: topic /lanes at stamp {stamp_text(bad.stamp_ns)}: ")
+    assert "reversed" in example
+    assert prepared.lane_time_lost_s == 0.0
+    whole = prepare_drive(drive, "reversed")
+    assert [s.steps for s in prepared.sections] == [s.steps for s in whole.sections]
 
 
 def test_preparation_is_deterministic(noisy_bag: tuple[Path, SyntheticTruth]) -> None:

@@ -32,6 +32,16 @@ lane_stamps   (L,)        stamp of each estimate, ns (integer)
 lane_of_row   (M,)        the estimate row k plans with (integer)
 v_plan_last   (M,)        planned speed at tau = N (the longitudinal plan's last point), m/s
 ============  ==========  ===================================================
+
+Optional on its own (``prepare`` writes it; older files and synthetic sections lack it):
+
+=================  ==========  ================================================
+horizon_outside_m  (M, N+1)    how far each planned position (the tau of
+                               ``ref_plan``) lies beyond the lane estimate's last
+                               point read (> 0: the reference there is the
+                               reader's continuation, beyond the estimate's view)
+                               or before its first (< 0), m; 0 among its points
+=================  ==========  ================================================
 """
 
 from __future__ import annotations
@@ -71,6 +81,8 @@ GEOMETRY_NAMES = (
     "v_plan_last",
 )
 _INTEGER_GEOMETRY = ("row_stamps", "lane_offsets", "lane_stamps", "lane_of_row")
+# Optional arrays of their own (module docstring), each with its shape in (M, N).
+VIEW_NAMES = ("horizon_outside_m",)
 
 
 @dataclass(frozen=True)
@@ -154,11 +166,15 @@ class PreparedSection:
     u_max: float
     source: str = field(default="", compare=False)
     geometry: SectionGeometry | None = field(default=None, compare=False)
+    horizon_outside_m: NDArray[np.float64] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
-        validate_arrays({n: getattr(self, n) for n in ARRAY_NAMES}, self.source or self.name)
+        where = self.source or self.name
+        validate_arrays({n: getattr(self, n) for n in ARRAY_NAMES}, where)
         if self.geometry is not None:
-            validate_geometry(self.geometry.arrays(), self.steps, self.source or self.name)
+            validate_geometry(self.geometry.arrays(), self.steps, where)
+        if self.horizon_outside_m is not None:
+            validate_horizon_outside(self.horizon_outside_m, self.v_plan.shape, where)
 
     @property
     def steps(self) -> int:
@@ -184,7 +200,9 @@ class PreparedSection:
                 lane_of_row=geometry.lane_of_row[:rows],
                 v_plan_last=geometry.v_plan_last[:rows],
             )
-        return replace(self, **cut, geometry=geometry)
+        outside = self.horizon_outside_m
+        outside = None if outside is None else outside[:rows]
+        return replace(self, **cut, geometry=geometry, horizon_outside_m=outside)
 
     def rows(self, start: int, stop: int) -> PreparedSection:
         """Rows ``start:stop`` (at least 2) as a section of their own: it starts, as every
@@ -210,7 +228,9 @@ class PreparedSection:
                 v_plan_last=geometry.v_plan_last[start:stop],
             )
         x0 = np.array([0.0, *self.ref_true[start]])
-        return replace(self, **cut, x0=x0, geometry=geometry)
+        outside = self.horizon_outside_m
+        outside = None if outside is None else outside[start:stop]
+        return replace(self, **cut, x0=x0, geometry=geometry, horizon_outside_m=outside)
 
     def with_horizon(self, horizon_steps: int) -> PreparedSection:
         """The section planned over its first ``horizon_steps`` steps only: the same rows,
@@ -225,11 +245,13 @@ class PreparedSection:
         geometry = self.geometry
         if geometry is not None:  # the speed at the last reference point, v_plan[k, N]
             geometry = replace(geometry, v_plan_last=self.v_plan[:, n].copy())
+        outside = self.horizon_outside_m
         return replace(
             self,
             v_plan=self.v_plan[:, :n].copy(),
             ref_plan=self.ref_plan[:, : n + 1].copy(),
             geometry=geometry,
+            horizon_outside_m=None if outside is None else outside[:, : n + 1].copy(),
         )
 
     def renamed(self, name: str) -> PreparedSection:
@@ -242,13 +264,31 @@ class PreparedSection:
         return desired
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The arrays of the ``.npz`` (the geometry's too, if the section has it)."""
+        """The arrays of the ``.npz`` (the geometry's and ``horizon_outside_m`` too, if the
+        section has them)."""
         out: dict[str, np.ndarray] = {
             n: np.asarray(getattr(self, n), dtype=np.float64) for n in ARRAY_NAMES
         }
         if self.geometry is not None:
             out.update(self.geometry.arrays())
+        if self.horizon_outside_m is not None:
+            out["horizon_outside_m"] = np.asarray(self.horizon_outside_m, dtype=np.float64)
         return out
+
+
+def validate_horizon_outside(
+    value: np.ndarray, v_plan_shape: tuple[int, ...], where: str
+) -> NDArray[np.float64]:
+    """Check the optional ``horizon_outside_m`` of a section whose ``v_plan`` is (M, N)."""
+    array = np.asarray(value)
+    m, n = v_plan_shape
+    if array.shape != (m, n + 1):
+        raise SectionFormatError(
+            f"{where}: array 'horizon_outside_m' must have shape {(m, n + 1)}, has {array.shape}"
+        )
+    if not np.issubdtype(array.dtype, np.floating) or not np.all(np.isfinite(array)):
+        raise SectionFormatError(f"{where}: array 'horizon_outside_m' must be finite real numbers")
+    return array.astype(np.float64)
 
 
 def _first_bad_index(mask: NDArray[np.bool_]) -> str:
@@ -336,7 +376,7 @@ def load_section(path: str | Path) -> PreparedSection:
         if not isinstance(data, np.lib.npyio.NpzFile):
             raise SectionFormatError(f"{path}: not an .npz archive (a single .npy array?)")
         with data:
-            names = (*ARRAY_NAMES, *GEOMETRY_NAMES)
+            names = (*ARRAY_NAMES, *GEOMETRY_NAMES, *VIEW_NAMES)
             arrays = {name: np.asarray(data[name]) for name in names if name in data.files}
     except FileNotFoundError as err:
         raise SectionFormatError(f"{path}: no such file") from err
@@ -349,6 +389,9 @@ def load_section(path: str | Path) -> PreparedSection:
     m = int(np.shape(arrays["t"])[0])
     has_geometry = any(n in arrays for n in GEOMETRY_NAMES)
     geometry = validate_geometry(arrays, m, str(path)) if has_geometry else None
+    outside = arrays.get("horizon_outside_m")
+    if outside is not None:
+        outside = validate_horizon_outside(outside, np.shape(arrays["v_plan"]), str(path))
     return PreparedSection(
         name=path.stem,
         source=str(path),
@@ -357,6 +400,7 @@ def load_section(path: str | Path) -> PreparedSection:
         u_min=float(arrays["u_min"]),
         u_max=float(arrays["u_max"]),
         geometry=geometry,
+        horizon_outside_m=outside,
     )
 
 

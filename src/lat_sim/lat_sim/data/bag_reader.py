@@ -48,10 +48,13 @@ def read_raw_bag(path: str | Path, topics: BagTopics = DEFAULT_TOPICS) -> RawDri
 
     Checks, each failing with a BagError that names the bag, the topic and the bag time of
     the offending message (``t=12.300 s``): both topics present with messages and of the
-    right type; every used field finite (position, orientation, speed, yaw rate, lane
-    points); unit pose quaternions; ``header.frame_id == topics.frame``; header stamps
-    strictly increasing per topic; at least 2 points per lane model. A speed of 0 (or
-    below) is a standstill, not a fault: it is kept, and ``prepare`` splits sections there.
+    right type; every used odometry field finite (position, orientation, speed, yaw
+    rate); unit pose quaternions; ``header.frame_id == topics.frame`` (and the lane
+    poses' own frames, where set); header stamps strictly increasing per topic. A speed
+    of 0 (or below) is a standstill, not a fault: it is kept, and ``prepare`` splits
+    sections there. A lane model's content is kept as recorded, however few its points
+    and whatever their values (a non-finite orientation reads as a NaN heading):
+    ``prepare`` drops the estimates it cannot read and counts them.
 
     A file cut short (MCAP without its footer) is read up to its last complete message and
     ``RawDrive.warnings`` says where it stops; if nothing in it is readable, BagError.
@@ -166,12 +169,10 @@ class _LaneDecoder(_Decoder):
         self.points = array("d")  # x, y, heading of every point
 
     def take(self, bag_ns: int, msg: Any) -> None:
+        # A lane estimate's content (how many points, their values) is the camera's: one
+        # that cannot be read is kept as it is and dropped by prepare, which counts it, so
+        # that one broken estimate does not cost the drive. Its frames are the bag's.
         topic, label, frame = self.topic, self.label, self.topics.frame
-        count = len(msg.poses)
-        if count < 2:
-            raise contract_error(
-                label, topic, bag_ns, f"lane model has {count} point(s), needs at least 2"
-            )
         for j, stamped in enumerate(msg.poses):
             # Poses of a Path may leave their own frame empty; if set, it must agree.
             if stamped.header.frame_id not in ("", frame):
@@ -181,17 +182,12 @@ class _LaneDecoder(_Decoder):
                     bag_ns,
                     f"poses[{j}] frame_id {stamped.header.frame_id!r}, expected {frame!r}",
                 )
-            position = stamped.pose.position
-            name = f"poses[{j}].pose"
-            check_finite(
-                label,
-                topic,
-                bag_ns,
-                {f"{name}.position.x": position.x, f"{name}.position.y": position.y},
-            )
-            heading = _yaw(label, topic, bag_ns, f"{name}.orientation", stamped.pose.orientation)
+            position, q = stamped.pose.position, stamped.pose.orientation
+            finite = all(math.isfinite(getattr(q, k)) for k in "xyzw")
+            name = f"poses[{j}].pose.orientation"
+            heading = _yaw(label, topic, bag_ns, name, q) if finite else math.nan
             self.points.extend((position.x, position.y, heading))
-        self.counts.append(count)
+        self.counts.append(len(msg.poses))
 
     def lanes(self) -> PackedLaneModels:
         _, stamps, order = self.order()

@@ -25,12 +25,29 @@ is J (paper eq. 11):
    estimate's stamp (the odometry pose then, the frame a camera reports its
    lane in), it gives ``[theta_ref, kappa_ref, dkappa/ds]`` at sigma_tau, and
    ``kappa_dot_ref = dkappa/ds * v_plan``.
+   A lane model that cannot be read is dropped, with its reason (the reader's
+   ``LaneGeometryError.reason``: ``too_few_points``, ``turns_back``,
+   ``not_finite``, ``out_of_order``, ``no_foot``; ``fit_failed`` where the fit
+   itself fails, ``reference_not_finite`` where it gives NaN): the row plans with
+   the newest lane model before it that can be read, if that is at most
+   ``max_lane_age_s`` old, else the row is cut (``no_usable_lane_model``), which
+   splits the section there; the rows before it keep their plans (a plan needs
+   the recorded future speeds, not the future lanes). A lane model that a row
+   has already planned with and that fails at a later row (its foot) is not
+   dropped: that row is cut (``lane_unreadable_at_row``), as the planner node
+   skips a cycle whose lane it cannot read. A lane that turns back (by more
+   than 90 degrees from the vehicle's heading within its view) is read in part,
+   up to where it turns (the reader's rule). A drive fails only when no section
+   is left, with the reasons.
 4. Where a lane model does not reach sigma_N, or starts ahead of the foot,
    the reader continues it (beyond its last point as its fitted cubic, for
    at most ``lane.max_continuation_m``; before its first point, for at most
    ``lane.max_backward_m``: :class:`lat_planner.lane_geometry.LaneReaderOptions`).
    A row needing more is invalid (``lane_too_short``, ``lane_starts_ahead``),
-   which cuts the section there.
+   which cuts the section there: ``max_continuation_m`` (50 m) is the limit of
+   extrapolation beyond an estimate's view. Each section keeps how far every
+   horizon point lies beyond (or before) its estimate's points
+   (``horizon_outside_m``; :mod:`lat_sim.data.extrapolation` sums it up).
 5. ``delta_d`` is the signed offset of the true-centreline point from the lane
    estimate at its foot (reference switch, paper eq. 8-9; positive to the left).
 6. Sections are the runs of rows whose next N rows are valid too (the plan
@@ -39,8 +56,9 @@ is J (paper eq. 11):
 
 :func:`prepare_drive` returns the sections, the reader's warnings, the number
 of rows cut for each reason (``invalid_rows``, which ``lat_sim prepare`` writes
-to ``prepare.json``) and the number of usable rows whose horizon reads a
-continued lane (``continued_rows``).
+to ``prepare.json``), the number of usable rows whose horizon reads a
+continued lane (``continued_rows``), the lane models dropped per reason and the
+time their loss cost (``dropped_lane_models``, ``lane_time_lost_s``).
 """
 
 from __future__ import annotations
@@ -61,11 +79,11 @@ from numpy.typing import NDArray
 from lat_sim.closed_loop.section import PreparedSection, SectionGeometry
 from lat_sim.data.bag_types import (
     DEFAULT_TOPICS,
-    LaneModel,
     OdometryTrack,
     RawDrive,
     lane_stamps_ns,
 )
+from lat_sim.data.extrapolation import SectionExtrapolation, section_extrapolation
 from lat_sim.data.true_reference import CurvatureFilterModel, driven_path, smooth_path_states
 from lat_sim.errors import SimError
 
@@ -123,6 +141,16 @@ class PreparedDrive(NamedTuple):
             lane: ``beyond_last_point`` and ``before_first_point``.
         section_names: the names of the sections made, in time order.
         duration_s: their total duration, s.
+        dropped_lane_models: lane models dropped, per reason (module docstring, step 3;
+            only lane models that some row needed are read).
+        dropped_lane_examples: the first dropped lane model of each reason: where it is
+            (topic, stamp) and the reader's words, one line.
+        lane_models_read_in_part: lane models read up to where they turn back.
+        lane_time_lost_s: Ts times the rows that had a lane model at most
+            ``max_lane_age_s`` old but lost their plan because lane models could not be
+            read (``no_usable_lane_model``, ``lane_unreadable_at_row``), s.
+        extrapolation: each section's horizon points beyond the view
+            (:func:`lat_sim.data.extrapolation.section_extrapolation`), in time order.
     """
 
     sections: list[PreparedSection]
@@ -131,6 +159,11 @@ class PreparedDrive(NamedTuple):
     continued_rows: dict[str, int]
     section_names: list[str]
     duration_s: float
+    dropped_lane_models: dict[str, int]
+    dropped_lane_examples: dict[str, str]
+    lane_models_read_in_part: int
+    lane_time_lost_s: float
+    extrapolation: list[SectionExtrapolation]
 
 
 class _VehicleFrames:
@@ -149,18 +182,104 @@ class _VehicleFrames:
         return (x, y), float(np.interp(t, self._t_s, self._yaw))
 
 
-def _read_lane(
-    lane: LaneModel, frames: _VehicleFrames, options: LaneReaderOptions, where: str
-) -> LanePath:
-    """The lane model read in the vehicle frame at its stamp; errors name where it is."""
-    origin, yaw = frames.at(lane.stamp_ns)
+class _LaneModels:
+    """The drive's lane models read on demand, each once (rows go forward), and those that
+    cannot be read: dropped, with their reason (module docstring, step 3)."""
+
+    def __init__(
+        self, drive: RawDrive, frames: _VehicleFrames, options: LaneReaderOptions, where: str
+    ) -> None:
+        self._drive, self._frames, self._options, self._where = drive, frames, options, where
+        self._read: dict[int, LanePath] = {}
+        self.dropped: dict[int, str] = {}
+        self.used: set[int] = set()
+        self.counts: dict[str, int] = {}
+        self.examples: dict[str, str] = {}
+        self.read_in_part = 0
+
+    def lane(self, i: int) -> LanePath | None:
+        """Lane model i read in the vehicle frame at its stamp, or None if it is dropped."""
+        if i in self.dropped:
+            return None
+        lane = self._read.get(i)
+        if lane is None:
+            model = self._drive.lanes[i]
+            origin, yaw = self._frames.at(model.stamp_ns)
+            try:
+                if not np.isfinite(model.headings_rad).all():
+                    bad = int(np.argmin(np.isfinite(model.headings_rad)))
+                    raise LaneGeometryError(
+                        f"heading of lane point {bad} is not finite", "not_finite"
+                    )
+                lane = read_lane(model.points_xy, origin, yaw, self._options)
+            except LaneGeometryError as err:
+                self.drop(i, err.reason, str(err))
+                return None
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+                self.drop(i, "fit_failed", f"the fit failed: {err}")
+                return None
+            self.read_in_part += lane.read_in_part
+            if len(self._read) > 8:  # the rows' lanes go forward: keep the newest few
+                del self._read[min(self._read)]
+            self._read[i] = lane
+        return lane
+
+    def drop(self, i: int, reason: str, problem: str) -> None:
+        """Drop lane model i (never read again) and count it."""
+        self.dropped[i] = reason
+        self._read.pop(i, None)
+        self.counts[reason] = self.counts.get(reason, 0) + 1
+        if reason not in self.examples:
+            model = self._drive.lanes[i]
+            self.examples[reason] = (
+                f"{self._where} at stamp {stamp_text(model.stamp_ns)}: lane model of "
+                f"{model.points_xy.shape[0]} points: {' '.join(problem.split())}"
+            )
+
+
+class _RowPlan(NamedTuple):
+    """What a row's horizon reads on one lane model."""
+
+    reference: NDArray[np.float64]
+    offset_m: float
+    outside_m: NDArray[np.float64]
+
+
+class _Refusal(NamedTuple):
+    """Why a row has no plan on a lane model: the reason (a key of ``invalid_rows`` or of
+    ``dropped_lane_models``) and, where the lane's reading failed, the problem."""
+
+    reason: str
+    problem: str = ""
+
+
+def _row_plan(
+    lane: LanePath,
+    point_xy: NDArray[np.float64],
+    v_future: NDArray[np.float64],
+    ts: float,
+    true_heading: float,
+) -> _RowPlan | _Refusal:
+    """The row's ``ref_plan`` and ``delta_d`` on ``lane`` (module docstring, steps 3-5), or
+    why not: ``lane_too_short``, ``lane_starts_ahead`` (the row's horizon), ``no_foot``,
+    ``reference_not_finite`` (the lane's reading)."""
     try:
-        return read_lane(lane.points_xy, origin, yaw, options)
+        foot = lane.foot(point_xy)
     except LaneGeometryError as err:
-        count = lane.points_xy.shape[0]
-        raise PrepareError(
-            f"{where} at stamp {stamp_text(lane.stamp_ns)}: lane model of {count} points: {err}"
-        ) from err
+        return _Refusal("no_foot", str(err))
+    n = v_future.size - 1
+    sigma = foot.arc_length_m + np.concatenate(([0.0], np.cumsum(v_future[:n] * ts)))
+    read = lane.reference(sigma)
+    if not read.valid.all():
+        return _Refusal("lane_too_short" if read.outside_m[-1] > 0 else "lane_starts_ahead")
+    reference = np.stack(
+        [read.heading_rad, read.curvature_1pm, read.curvature_slope_1pm2 * v_future], axis=-1
+    )
+    if not (np.isfinite(reference).all() and math.isfinite(foot.offset_m)):
+        return _Refusal("reference_not_finite", "the fitted lane's reference is not finite")
+    # The lane heading on the same 2 pi branch as the true heading.
+    reference[:, 0] += 2 * np.pi * np.round((true_heading - reference[0, 0]) / (2 * np.pi))
+    return _RowPlan(reference, foot.offset_m, read.outside_m)
 
 
 def _drive_error(drive: RawDrive, message: str) -> PrepareError:
@@ -312,44 +431,47 @@ def prepare_drive(
     # Horizon data of every row whose next N rows exist.
     frames = _VehicleFrames(odometry)
     where = f"{label}: topic {lane_topic}"
-    lane_read: tuple[int, LanePath] | None = None  # rows go forward: one lane at a time
+    models = _LaneModels(drive, frames, options.lane, where)
+    row_lane = lane_index.copy()
     ref_plan = np.zeros((rows, n + 1, 3))
+    outside = np.zeros((rows, n + 1))
     delta_d = np.zeros(rows)
     plan_valid = np.zeros(rows, dtype=bool)
-    beyond_last = np.zeros(rows, dtype=bool)
-    before_first = np.zeros(rows, dtype=bool)
-    too_short = starts_ahead = 0
+    cut = {"lane_too_short": 0, "lane_starts_ahead": 0}
+    cut |= {"no_usable_lane_model": 0, "lane_unreadable_at_row": 0}
     for k in range(rows - n):
         if not base_valid[k]:
             continue
-        i = int(lane_index[k])
-        if lane_read is None or lane_read[0] != i:
-            lane_read = (i, _read_lane(drive.lanes[i], frames, options.lane, where))
-        lane = lane_read[1]
-        try:
-            foot = lane.foot(centre_xy[k])
-        except LaneGeometryError as err:
-            stamp = stamp_text(drive.lanes[i].stamp_ns)
-            raise PrepareError(f"{where} at stamp {stamp}: row t={t[k]:.1f} s: {err}") from err
         v_future = speed[k : k + n + 1]
-        sigma = foot.arc_length_m + np.concatenate(([0.0], np.cumsum(v_future[:n] * ts)))
-        read = lane.reference(sigma)
-        if not read.valid.all():
-            if read.outside_m[-1] > 0:
-                too_short += 1
-            else:
-                starts_ahead += 1
+        # The newest lane model that can be read, at most max_lane_age_s old (step 3).
+        i = int(lane_index[k])
+        plan: _RowPlan | _Refusal = _Refusal("no_usable_lane_model")
+        while i >= 0 and (row_ns[k] - lane_stamps[i]) / NS_PER_S <= options.max_lane_age_s:
+            lane = models.lane(i)
+            if lane is None:
+                i -= 1
+                continue
+            plan = _row_plan(lane, centre_xy[k], v_future, ts, float(ref_true[k, 0]))
+            if isinstance(plan, _Refusal) and plan.problem:  # the lane's reading failed
+                if i in models.used:  # planned with before: this row is cut, the lane stays
+                    plan = _Refusal("lane_unreadable_at_row")
+                    break
+                models.drop(i, plan.reason, f"row t={t[k]:.1f} s: {plan.problem}")
+                plan = _Refusal("no_usable_lane_model")
+                i -= 1
+                continue
+            break
+        if isinstance(plan, _Refusal):
+            cut[plan.reason] += 1
             continue
-        reference = np.stack(
-            [read.heading_rad, read.curvature_1pm, read.curvature_slope_1pm2 * v_future], axis=-1
-        )
-        # The lane heading on the same 2 pi branch as the true heading.
-        reference[:, 0] += 2 * np.pi * np.round((ref_true[k, 0] - reference[0, 0]) / (2 * np.pi))
-        ref_plan[k] = reference
-        delta_d[k] = foot.offset_m
+        models.used.add(i)
+        row_lane[k] = i
+        ref_plan[k] = plan.reference
+        outside[k] = plan.outside_m
+        delta_d[k] = plan.offset_m
         plan_valid[k] = True
-        beyond_last[k] = read.outside_m[-1] > 0
-        before_first[k] = read.outside_m[0] < 0
+    beyond_last = outside[:, -1] > 0
+    before_first = outside[:, 0] < 0
 
     # A row is usable if its plan is valid and its next N rows are valid drive.
     window = np.lib.stride_tricks.sliding_window_view(base_valid, n + 1)
@@ -361,6 +483,7 @@ def prepare_drive(
     sections: list[PreparedSection] = []
     names: list[str] = []
     total_s = 0.0
+    extrapolation: list[SectionExtrapolation] = []
     in_section = np.zeros(rows, dtype=bool)
     for start, stop in _runs(usable):
         length = stop - start
@@ -375,7 +498,7 @@ def prepare_drive(
             in_section[a:b] = True
             geometry = _section_geometry(
                 drive,
-                lane_index[a:b],
+                row_lane[a:b],
                 row_ns[a:b],
                 centre_xy[a:b],
                 heading[a:b],
@@ -394,7 +517,11 @@ def prepare_drive(
                 u_min=options.u_min,
                 u_max=options.u_max,
                 geometry=geometry,
+                horizon_outside_m=outside[a:b].copy(),
             )
+            view = section_extrapolation(section)
+            if view is not None:
+                extrapolation.append(view)
             names.append(section.name)
             total_s += (section.steps - 1) * ts
             if on_section is None:
@@ -405,21 +532,35 @@ def prepare_drive(
         "standstill": int(np.sum(~moving)),
         "odometry_gap": int(np.sum(in_gap)),
         "no_fresh_lane_model": int(np.sum(~fresh)),
-        "lane_too_short": too_short,
-        "lane_starts_ahead": starts_ahead,
+        **cut,
     }
+    lost_rows = cut["no_usable_lane_model"] + cut["lane_unreadable_at_row"]
     warnings = list(drive.warnings)
     if not names:
+        dropped = f", lane models dropped: {models.counts}" if models.counts else ""
+        example = "".join(f"; first {r}: {e}" for r, e in models.examples.items())
         raise _drive_error(
             drive,
             f"{label}: no section of at least {options.min_section_s} s "
-            f"(rows {rows}, invalid: {invalid})",
+            f"(rows {rows}, invalid: {invalid}{dropped}{example})",
         )
     continued = {
         "beyond_last_point": int(np.sum(beyond_last & in_section)),
         "before_first_point": int(np.sum(before_first & in_section)),
     }
-    return PreparedDrive(sections, warnings, invalid, continued, names, total_s)
+    return PreparedDrive(
+        sections,
+        warnings,
+        invalid,
+        continued,
+        names,
+        total_s,
+        dict(models.counts),
+        dict(models.examples),
+        models.read_in_part,
+        lost_rows * ts,
+        extrapolation,
+    )
 
 
 def section_name(bag: Path) -> str:
