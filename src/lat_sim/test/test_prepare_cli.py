@@ -347,23 +347,52 @@ def _lane_drive(change: str) -> RawDrive:
 
 
 @pytest.mark.parametrize(
-    ("change", "problem"),
-    [("reversed", "does not lie ahead of point"), ("coincident", "1 distinct point")],
+    ("change", "reason", "problem"),
+    [
+        ("reversed", "out_of_order", "does not lie ahead of point"),
+        ("coincident", "too_few_points", "1 distinct point"),
+    ],
 )
-def test_a_bad_lane_model_names_bag_topic_and_stamp(
-    tmp_path: Path, capsys: pytest.CaptureFixture, change: str, problem: str
+def test_a_bad_lane_model_is_dropped_and_counted_naming_bag_topic_and_stamp(
+    tmp_path: Path, capsys: pytest.CaptureFixture, change: str, reason: str, problem: str
 ) -> None:
+    """Before issue 21 one bad lane model failed the bag; now prepare.json and the printed
+    summary count it, and its example names bag, topic and stamp."""
     drive = _lane_drive(change)
     topics = BagTopics(lane_model="/camera/lane")
     bag = write_raw_bag(tmp_path / change, drive, topics=topics)
-    with pytest.raises(SystemExit) as info:
-        prepare_cli.main([str(bag), "-o", str(tmp_path / "out"), "--lane-topic", "/camera/lane"])
-    assert info.value.code == 1
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1, err
+    out = tmp_path / "out"
+    assert prepare_cli.main([str(bag), "-o", str(out), "--lane-topic", "/camera/lane"]) == 0
+    printed = capsys.readouterr().out
+    assert f"lane models dropped: 1 ({reason} 1); time lost 0.0 s" in printed
+    summary = json.loads((out / "prepare.json").read_text())
+    assert summary["dropped_lane_models"] == {reason: 1}
+    assert summary["lane_time_lost_s"] == 0.0
+    (report,) = summary["bags"]
+    assert report["dropped_lane_models"] == {reason: 1}
     stamp = stamp_text(drive.lanes[20].stamp_ns)
-    assert f"bag {bag}: topic /camera/lane at stamp {stamp}: lane model of " in err
-    assert problem in err
+    example = report["dropped_lane_examples"][reason]
+    assert example.startswith(f"bag {bag}: topic /camera/lane at stamp {stamp}: lane model of ")
+    assert problem in example
+
+
+def test_prepare_json_gives_the_share_of_horizon_points_beyond_the_view(
+    bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "out"
+    assert prepare_cli.main([str(bags[1]), "-o", str(out)]) == 0
+    summary = json.loads((out / "prepare.json").read_text())
+    view = summary["extrapolation"]
+    sections = load_sections(out)
+    outside = np.concatenate([s.horizon_outside_m.ravel() for s in sections])
+    assert view["horizon_points"] == outside.size
+    assert view["beyond_view_points"] == np.count_nonzero(outside > 0)
+    assert view["beyond_view_share"] == pytest.approx(np.mean(outside > 0), abs=0)
+    assert view["max_beyond_view_m"] == outside.max()
+    assert [s["name"] for s in view["sections"]] == [s.name for s in sections]
+    assert summary["bags"][0]["extrapolation"] == view  # one bag: its figures are all
+    printed = capsys.readouterr().out
+    assert f"horizon points beyond the lane view: {view['beyond_view_share']:.1%}" in printed
 
 
 @pytest.mark.parametrize(

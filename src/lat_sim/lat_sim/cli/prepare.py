@@ -14,6 +14,12 @@ a link in it, and removes nothing it did not write. Bags that share a name get s
 named after their parent folders too (``va/drive``, ``vb/drive``: ``va_drive_000``,
 ``vb_drive_000``).
 
+``prepare.json`` holds, per bag and over all bags: ``dropped_lane_models`` (lane
+models that could not be read, per reason), ``lane_time_lost_s`` (the time their loss
+cost) and ``extrapolation`` (the share of horizon points beyond the lane estimates'
+view, per section and overall, and the largest distance extrapolated,
+:mod:`lat_sim.data.extrapolation`); the printed summary gives the same.
+
 Exit status: 0 every bag prepared; 1 some bag gave no section (the others are written,
 each failure one line) or nothing could be written; 2 a bad argument; 130 interrupted.
 """
@@ -27,6 +33,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 from lat_planner.planner_parameters import PARAMETER_SPECS
 
@@ -34,13 +41,14 @@ from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, see
 from lat_sim.closed_loop.section import PreparedSection, save_section
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import BagTopics
+from lat_sim.data.extrapolation import EXTRAPOLATED_SHARE, ExtrapolationSummary
 from lat_sim.data.output_folder import (
     OutputFolderError,
     atomic_write_text,
     folder_lock,
     staged_folder,
 )
-from lat_sim.data.prepare import PrepareOptions, prepare_drive, section_names
+from lat_sim.data.prepare import PreparedDrive, PrepareOptions, prepare_drive, section_names
 from lat_sim.data.split import (
     PAPER_TEST_FRACTION,
     SectionDigest,
@@ -169,12 +177,13 @@ def _prepare_bags(
     options: PrepareOptions,
     stems: list[str],
     staging: Path,
-) -> tuple[list[SectionDigest], list[dict[str, object]], int]:
+) -> tuple[list[SectionDigest], list[dict[str, object]], list[PreparedDrive], int]:
     """Sections of every bag, each written to ``staging`` as soon as it is made (a long
     drive's sections are never all held); a bag that fails is one line on stderr. If no
     bag gives a section, the last failure is the (one-line) error that ends the run."""
     digests: list[SectionDigest] = []
     reports: list[dict[str, object]] = []
+    drives: list[PreparedDrive] = []  # their sections were written, not kept
     failures = 0
 
     def write(section: PreparedSection) -> None:
@@ -206,9 +215,62 @@ def _prepare_bags(
                 "duration_s": prepared.duration_s,
                 "invalid_rows": prepared.invalid_rows,
                 "warnings": prepared.warnings,
+                "dropped_lane_models": prepared.dropped_lane_models,
+                "dropped_lane_examples": prepared.dropped_lane_examples,
+                "lane_models_read_in_part": prepared.lane_models_read_in_part,
+                "lane_time_lost_s": prepared.lane_time_lost_s,
+                "extrapolation": ExtrapolationSummary(prepared.extrapolation, []).as_dict(),
             }
         )
-    return digests, reports, failures
+        drives.append(prepared)
+    return digests, reports, drives, failures
+
+
+class _LaneTotals(NamedTuple):
+    """Over all bags: lane models dropped per reason, the time lost, the extrapolation."""
+
+    dropped_lane_models: dict[str, int]
+    lane_time_lost_s: float
+    extrapolation: ExtrapolationSummary
+
+    @classmethod
+    def of(cls, drives: list[PreparedDrive]) -> _LaneTotals:
+        dropped: dict[str, int] = {}
+        for drive in drives:
+            for reason, count in drive.dropped_lane_models.items():
+                dropped[reason] = dropped.get(reason, 0) + count
+        views = [view for drive in drives for view in drive.extrapolation]
+        return cls(
+            dict(sorted(dropped.items())),
+            sum(drive.lane_time_lost_s for drive in drives),
+            ExtrapolationSummary(views, []),
+        )
+
+    def as_dict(self) -> dict[str, object]:
+        return self._asdict() | {"extrapolation": self.extrapolation.as_dict()}
+
+    def lines(self) -> list[str]:
+        """The printed summary's lines."""
+        lines = []
+        if self.dropped_lane_models:
+            counts = ", ".join(f"{r} {c}" for r, c in self.dropped_lane_models.items())
+            lines.append(
+                f"lane models dropped: {sum(self.dropped_lane_models.values())} ({counts}); "
+                f"time lost {self.lane_time_lost_s:.1f} s"
+            )
+        view = self.extrapolation
+        if view.beyond_view_share is not None:
+            lines.append(
+                f"horizon points beyond the lane view: {view.beyond_view_share:.1%} "
+                f"(at most {view.max_beyond_view_m:.1f} m beyond)"
+            )
+        over = [s for s in view.sections if s.beyond_view_share > EXTRAPOLATED_SHARE]
+        if over:
+            named = ", ".join(f"{s.name} ({s.beyond_view_share:.1%})" for s in over)
+            lines.append(
+                f"sections beyond the view for more than {EXTRAPOLATED_SHARE:.0%}: {named}"
+            )
+        return lines
 
 
 def _group(staging: Path, groups: dict[str, list[SectionDigest]]) -> None:
@@ -241,11 +303,13 @@ def _run(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
         with folder_lock(target, PROG):
             _check_output(output, target, args.overwrite)
             with staged_folder(target) as staging:
-                sections, reports, failures = _prepare_bags(
+                sections, reports, drives, failures = _prepare_bags(
                     args, topics, options, stems, staging.path
                 )
+                lanes = _LaneTotals.of(drives)
                 summary: dict[str, object] = {
                     "bags": reports,
+                    **lanes.as_dict(),
                     "options": vars(args)
                     | {"bags": [str(b) for b in args.bags], "output": str(output)},
                 }
@@ -271,6 +335,8 @@ def _run(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
         fail(PROG, f"cannot write to {output}: {err}")
     total = sum(duration_s(s) for s in sections)
     print(f"{len(sections)} sections, {total:.1f} s, written to {output}")
+    for line in lanes.lines():
+        print(line)
     if split is not None:
         print(
             f"train {split.train_duration_s:.1f} s ({len(split.train)} sections), "
