@@ -17,6 +17,7 @@ from lat_sim.data.bag_types import BagTopics, LaneModel, OdometryTrack, RawDrive
 from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
 from lat_sim.data.output_folder import folder_lock
+from lat_sim.data.perception import PerceptionErrorModel
 
 
 @pytest.fixture(scope="module")
@@ -377,16 +378,20 @@ def test_a_bad_lane_model_is_dropped_and_counted_naming_bag_topic_and_stamp(
 
 
 def test_prepare_json_gives_the_share_of_horizon_points_beyond_the_view(
-    bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture
+    tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
+    # A camera that sees 40 m: horizons of 3 s at 40-100 km/h reach beyond it.
+    camera = PerceptionErrorModel(view_range_m=40.0, degraded_view_range_m=30.0)
+    drive, _ = synthetic_drive(1, SyntheticDriveOptions(duration_s=17.0), camera)
+    bag = write_raw_bag(tmp_path / "short_view", drive)
     out = tmp_path / "out"
-    assert prepare_cli.main([str(bags[1]), "-o", str(out)]) == 0
+    assert prepare_cli.main([str(bag), "-o", str(out)]) == 0
     summary = json.loads((out / "prepare.json").read_text())
     view = summary["extrapolation"]
     sections = load_sections(out)
     outside = np.concatenate([s.horizon_outside_m.ravel() for s in sections])
     assert view["horizon_points"] == outside.size
-    assert view["beyond_view_points"] == np.count_nonzero(outside > 0)
+    assert view["beyond_view_points"] == np.count_nonzero(outside > 0) > 0
     assert view["beyond_view_share"] == pytest.approx(np.mean(outside > 0), abs=0)
     assert view["max_beyond_view_m"] == outside.max()
     assert [s["name"] for s in view["sections"]] == [s.name for s in sections]
