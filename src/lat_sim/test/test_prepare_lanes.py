@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lat_planner.lane_geometry import LaneGeometryError, LanePath
+from lat_planner.lane_geometry import LaneGeometryError, LanePath, LaneReaderOptions
 from lat_planner.stamps_and_frames import NS_PER_S
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import RawDrive
 from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
+from lat_sim.data.perception import PerceptionErrorModel
 from lat_sim.data.prepare import PrepareError, PrepareOptions, prepare_drive
 
 from . import hard_drives
@@ -250,3 +251,47 @@ def test_tune_and_evaluate_run_on_the_hard_drives(
     assert tune_cli.main([*args, "--maxiter", "1", "--popsize", "1", "--no-plots", "--quiet"]) == 0
     report = json.loads((out / "report.json").read_text())
     assert math.isfinite(report["costs"]["train"]["tuned_planner"])
+
+
+# -- no silent extrapolation --------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def short_view() -> RawDrive:
+    """A camera that sees 40 m (30 m degraded): 3 s horizons at 40-100 km/h reach beyond."""
+    camera = PerceptionErrorModel(view_range_m=40.0, degraded_view_range_m=30.0)
+    drive, _ = synthetic_drive(2, SyntheticDriveOptions(duration_s=30.0), camera)
+    return drive
+
+
+def test_sections_keep_how_far_each_horizon_point_lies_beyond_the_view(
+    short_view: RawDrive,
+) -> None:
+    prepared = prepare_drive(short_view, "short")
+    outside = [s.horizon_outside_m for s in prepared.sections]
+    assert all(o is not None for o in outside)
+    rows = np.concatenate([o for o in outside if o is not None])
+    assert np.count_nonzero(rows[:, -1] > 0) == prepared.continued_rows["beyond_last_point"] > 0
+    assert np.count_nonzero(rows[:, 0] < 0) == prepared.continued_rows["before_first_point"]
+    # Along a row the planned positions move on: beyond the view, farther each point.
+    beyond = rows[rows[:, -1] > 0]
+    assert np.all(np.diff(beyond, axis=1) >= 0)
+    assert rows.max() <= PrepareOptions().lane.max_continuation_m
+    assert [v.name for v in prepared.extrapolation] == prepared.section_names
+    assert sum(v.beyond_view_points for v in prepared.extrapolation) == np.count_nonzero(rows > 0)
+
+
+def test_the_continuation_limit_cuts_the_rows_that_would_extrapolate_farther(
+    short_view: RawDrive,
+) -> None:
+    """Every row of this drive reads about 10 m beyond its view: a limit of 0.9 times the
+    farthest cuts most of them, and with no section left the drive is refused, naming
+    why."""
+    free = prepare_drive(short_view, "short")
+    farthest = max(v.max_beyond_view_m for v in free.extrapolation)
+    assert free.invalid_rows["lane_too_short"] == 0
+    options = PrepareOptions(lane=LaneReaderOptions(max_continuation_m=0.9 * farthest))
+    with pytest.raises(PrepareError, match=r"'lane_too_short': \d{3}"):
+        prepare_drive(short_view, "short", options)
+    enough = PrepareOptions(lane=LaneReaderOptions(max_continuation_m=farthest))
+    assert prepare_drive(short_view, "short", enough).section_names == free.section_names

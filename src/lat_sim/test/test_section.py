@@ -1,9 +1,16 @@
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from lat_sim.closed_loop.section import ARRAY_NAMES, load_section, load_sections, save_section
+from lat_sim.closed_loop.section import (
+    ARRAY_NAMES,
+    PreparedSection,
+    load_section,
+    load_sections,
+    save_section,
+)
 from lat_sim.data.synthetic import LaneEstimateNoise, Road, SpeedProfile, synthetic_section
 from lat_sim.errors import SectionFormatError
 
@@ -163,3 +170,47 @@ def test_save_into_a_file_is_an_os_error(tmp_path: Path) -> None:
     section = synthetic_section("s", road, SpeedProfile(20.0), 12, horizon_steps=5)
     with pytest.raises(OSError, match=r"file/s\.npz"):
         save_section(section, tmp_path / "file" / "s.npz")
+
+
+def with_outside(horizon_steps: int = 5, rows: int = 12) -> PreparedSection:
+    road = Road.from_segments([(2000.0, 0.0, 0.0)])
+    section = synthetic_section("v", road, SpeedProfile(20.0), rows, horizon_steps=horizon_steps)
+    outside = np.arange(rows * (horizon_steps + 1), dtype=np.float64).reshape(rows, -1) - 7.0
+    return replace(section, horizon_outside_m=outside)
+
+
+def test_horizon_outside_is_kept_by_a_round_trip_and_optional_on_load(tmp_path: Path) -> None:
+    section = with_outside()
+    loaded = load_section(save_section(section, tmp_path / "v.npz"))
+    assert loaded.horizon_outside_m is not None
+    np.testing.assert_array_equal(loaded.horizon_outside_m, section.horizon_outside_m)
+    old = load_section(write(tmp_path, good_arrays(), "old.npz"))  # written before it was
+    assert old.horizon_outside_m is None
+
+
+def test_horizon_outside_follows_rows_and_horizon_cuts() -> None:
+    section = with_outside()
+    outside = section.horizon_outside_m
+    assert outside is not None
+    for cut, want in (
+        (section.rows(3, 9), outside[3:9]),
+        (section.first_rows(4), outside[:4]),
+        (section.with_horizon(2), outside[:, :3]),
+    ):
+        assert cut.horizon_outside_m is not None
+        np.testing.assert_array_equal(cut.horizon_outside_m, want)
+
+
+@pytest.mark.parametrize(
+    ("value", "problem"),
+    [
+        (np.zeros((12, 5)), r"'horizon_outside_m' must have shape \(12, 6\), has \(12, 5\)"),
+        (np.full((12, 6), np.nan), "'horizon_outside_m' must be finite real numbers"),
+    ],
+)
+def test_a_bad_horizon_outside_is_refused_naming_it(
+    tmp_path: Path, value: np.ndarray, problem: str
+) -> None:
+    path = write(tmp_path, good_arrays() | {"horizon_outside_m": value})
+    with pytest.raises(SectionFormatError, match=problem):
+        load_section(path)
