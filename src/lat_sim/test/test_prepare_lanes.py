@@ -295,3 +295,35 @@ def test_the_continuation_limit_cuts_the_rows_that_would_extrapolate_farther(
         prepare_drive(short_view, "short", options)
     enough = PrepareOptions(lane=LaneReaderOptions(max_continuation_m=farthest))
     assert prepare_drive(short_view, "short", enough).section_names == free.section_names
+
+
+# -- lanes readable before read as before -------------------------------------------------
+
+BAGS = Path(__file__).resolve().parents[3] / "bags"
+# Of each sample bag's sections, prepared before issue 21 (commit 3cb7adb): rows,
+# sum |ref_plan|, sum |delta_d|, sum |ref_true|. The code of this commit gives every
+# array of every section bit for bit (sha256 compared when it was written); the test
+# holds them to 1e-12, which leaves room for a BLAS of another CPU and none for a change.
+BEFORE_ISSUE_21 = {
+    "comma2k19_example1_000": (570, 26994.90104980722, 20.60977008439464, 871.3196523322126),
+    "synthetic_highway_000": (436, 42871.197905149136, 13.334308593972896, 1371.940604085385),
+    "synthetic_highway_001": (435, 44805.43033440822, 19.701053591906568, 1444.201282097496),
+    "udacity_hmb1_000": (543, 29805.36004250761, 24.17745616569955, 972.9778582070263),
+    "udacity_hmb1_001": (543, 30402.316911431408, 14.841405791426888, 979.7619209342108),
+    "udacity_hmb1_002": (542, 23914.66114262886, 20.64005899279949, 764.3500357725613),
+    "udacity_hmb1_003": (543, 46126.95641891671, 14.946353097486664, 1463.1667590501838),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bag", ["comma2k19_example1", "synthetic_highway", "udacity_hmb1"])
+def test_the_sample_bags_prepare_as_before(bag: str) -> None:
+    prepared = prepare_drive(read_raw_bag(BAGS / bag), bag)
+    assert prepared.dropped_lane_models == {} and prepared.lane_models_read_in_part == 0
+    want = {name: v for name, v in BEFORE_ISSUE_21.items() if name.startswith(bag)}
+    assert prepared.section_names == list(want)
+    for section in prepared.sections:
+        rows, *sums = want[section.name]
+        assert section.steps == rows
+        got = [np.abs(getattr(section, a)).sum() for a in ("ref_plan", "delta_d", "ref_true")]
+        np.testing.assert_allclose(got, sums, rtol=1e-12, atol=0)
