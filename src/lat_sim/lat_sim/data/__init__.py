@@ -8,6 +8,7 @@ Drives: ``real_drives`` (the two real recordings in a local ENU frame),
 synthetic roads and real drives), ``synthetic`` (seeded prepared sections).
 Preparation: ``true_reference`` (driven path, Kalman filter + RTS smoother),
 ``prepare`` (raw drive -> sections; lanes read by lat_planner.lane_geometry),
+``extrapolation`` (how much of the horizons lies beyond the lane estimates' view),
 ``split`` (train/test by whole sections), ``inputs`` (bags or ``.npz``,
 whatever the user points at). The sections are ``lat_sim.closed_loop.section``'s.
 """

@@ -5,7 +5,9 @@ within the range a header holds, every used field finite (a speed of 0 or below 
 standstill, which ``prepare`` splits sections at, not a fault), poses in the bag's
 frame, at least 2 points per lane model. The writer applies these checks before it
 writes, so that every bag it writes reads back; the reader applies them to what it
-decoded. Each failure is a :class:`~lat_sim.errors.BagError` whose message names the bag,
+decoded, except to a lane model's content (its number of points and their values: a
+camera's estimate, which ``prepare`` drops and counts where it cannot be read). Each
+failure is a :class:`~lat_sim.errors.BagError` whose message names the bag,
 the topic and the bag time of the message (``t=12.300 s``).
 """
 

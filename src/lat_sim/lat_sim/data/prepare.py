@@ -136,7 +136,10 @@ class PreparedDrive(NamedTuple):
             ``standstill``, ``odometry_gap``, ``no_fresh_lane_model``; of the
             other rows, ``lane_too_short``: the horizon reaches farther beyond the
             lane's last point than the reader continues it, ``lane_starts_ahead``:
-            the foot lies farther before its first point).
+            the foot lies farther before its first point, ``no_usable_lane_model``:
+            no lane model at most ``max_lane_age_s`` old could be read,
+            ``lane_unreadable_at_row``: the lane model the rows before planned with
+            fails at this row; module docstring, step 3).
         continued_rows: rows (of the sections) whose horizon reads a continued
             lane: ``beyond_last_point`` and ``before_first_point``.
         section_names: the names of the sections made, in time order.
