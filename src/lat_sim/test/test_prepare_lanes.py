@@ -72,7 +72,9 @@ def test_a_few_unreadable_lane_messages_lose_only_their_rows(clean: RawDrive) ->
     cut = prepare_drive(break_lanes(clean, BROKEN), "d", options)
     assert cut.dropped_lane_models == {"not_finite": 1, "too_few_points": 1, "out_of_order": 1}
     assert cut.invalid_rows["no_usable_lane_model"] == 3
-    assert cut.lane_time_lost_s == pytest.approx(3 * TS)
+    # Each lost row costs the step into it and the step out of it.
+    assert cut.lane_time_lost_s == pytest.approx(whole.duration_s - cut.duration_s)
+    assert cut.lane_time_lost_s == pytest.approx(3 * 2 * TS)
     before, after = rows_by_stamp(whole.sections), rows_by_stamp(cut.sections)
     lost = {clean.lanes[i].stamp_ns for i in BROKEN}
     assert lost <= set(before)
@@ -81,6 +83,15 @@ def test_a_few_unreadable_lane_messages_lose_only_their_rows(clean: RawDrive) ->
     for stamp, row in after.items():  # every other row plans as it did, to the bit
         for got, want in zip(row, before[stamp], strict=True):
             np.testing.assert_array_equal(got, want)
+
+
+def test_the_time_lost_counts_a_piece_left_too_short(clean: RawDrive) -> None:
+    """A row lost 3 s into the drive leaves 3 s before it, less than a section (6 s)."""
+    options = PrepareOptions(max_lane_age_s=0.05)
+    whole = prepare_drive(clean, "d", options)
+    cut = prepare_drive(break_lanes(clean, {30: "nan"}), "d", options)
+    assert cut.lane_time_lost_s == pytest.approx(whole.duration_s - cut.duration_s)
+    assert cut.lane_time_lost_s == pytest.approx(31 * TS)  # 29 steps before, 2 at the row
 
 
 def test_a_dropped_lane_message_costs_no_row_where_the_one_before_is_fresh(
@@ -133,7 +144,8 @@ def test_a_lane_that_fails_at_a_later_row_cuts_that_row_and_stays(
     assert cut.invalid_rows["lane_unreadable_at_row"] == 1
     assert cut.dropped_lane_models == {}
     assert set(rows) - set(rows_by_stamp(cut.sections)) == {second}
-    assert cut.lane_time_lost_s == pytest.approx(TS)
+    assert cut.lane_time_lost_s == pytest.approx(whole.duration_s - cut.duration_s)
+    assert cut.lane_time_lost_s == pytest.approx(2 * TS)
 
 
 def test_a_drive_fails_only_when_nothing_usable_is_left_naming_the_reasons(

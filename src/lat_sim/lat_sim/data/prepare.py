@@ -149,9 +149,11 @@ class PreparedDrive(NamedTuple):
         dropped_lane_examples: the first dropped lane model of each reason: where it is
             (topic, stamp) and the reader's words, one line.
         lane_models_read_in_part: lane models read up to where they turn back.
-        lane_time_lost_s: Ts times the rows that had a lane model at most
-            ``max_lane_age_s`` old but lost their plan because lane models could not be
-            read (``no_usable_lane_model``, ``lane_unreadable_at_row``), s.
+        lane_time_lost_s: the section time the unreadable lane models cost, s: the
+            sections' duration had the rows that lost their plan for want of a readable
+            lane model (``no_usable_lane_model``, ``lane_unreadable_at_row``) been usable,
+            less their duration (a lost row costs the steps into and out of it, and a
+            piece it leaves shorter than ``min_section_s``).
         extrapolation: each section's horizon points beyond the view
             (:func:`lat_sim.data.extrapolation.section_extrapolation`), in time order.
     """
@@ -318,6 +320,22 @@ def _section_geometry(
     )
 
 
+def _section_bounds(
+    usable: NDArray[np.bool_], min_rows: int, max_rows: int
+) -> list[tuple[int, int]]:
+    """[start, stop) of each section of the usable rows: each run split into equal pieces
+    of at most ``max_rows``, those of fewer than ``min_rows`` dropped (module docstring,
+    step 6)."""
+    bounds = []
+    for start, stop in _runs(usable):
+        if stop - start < min_rows:
+            continue
+        pieces = math.ceil((stop - start) / max_rows)
+        edges = np.linspace(start, stop, pieces + 1).round().astype(int)
+        bounds += [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b - a >= min_rows]
+    return bounds
+
+
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     """[start, stop) of each run of True."""
     edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
@@ -440,6 +458,7 @@ def prepare_drive(
     outside = np.zeros((rows, n + 1))
     delta_d = np.zeros(rows)
     plan_valid = np.zeros(rows, dtype=bool)
+    lane_lost = np.zeros(rows, dtype=bool)  # no plan for want of a readable lane model
     cut = {"lane_too_short": 0, "lane_starts_ahead": 0}
     cut |= {"no_usable_lane_model": 0, "lane_unreadable_at_row": 0}
     for k in range(rows - n):
@@ -466,6 +485,7 @@ def prepare_drive(
             break
         if isinstance(plan, _Refusal):
             cut[plan.reason] += 1
+            lane_lost[k] = plan.reason in ("no_usable_lane_model", "lane_unreadable_at_row")
             continue
         models.used.add(i)
         row_lane[k] = i
@@ -488,56 +508,53 @@ def prepare_drive(
     total_s = 0.0
     extrapolation: list[SectionExtrapolation] = []
     in_section = np.zeros(rows, dtype=bool)
-    for start, stop in _runs(usable):
-        length = stop - start
-        if length < min_rows:
-            continue
-        pieces = math.ceil(length / max_rows)
-        bounds = np.linspace(start, stop, pieces + 1).round().astype(int)
-        for a, b in itertools.pairwise(bounds):
-            if b - a < min_rows:
-                continue
-            x0 = np.array([0.0, *ref_true[a]])
-            in_section[a:b] = True
-            geometry = _section_geometry(
-                drive,
-                row_lane[a:b],
-                row_ns[a:b],
-                centre_xy[a:b],
-                heading[a:b],
-                speed[a + n : b + n],
-            )
-            section = PreparedSection(
-                name=f"{name}_{len(names):03d}",
-                t=(t0_ns / NS_PER_S) + t[a:b],
-                v_plan=np.lib.stride_tricks.sliding_window_view(speed, n)[a:b].copy(),
-                ref_plan=ref_plan[a:b].copy(),
-                delta_d=delta_d[a:b].copy(),
-                v_sim=speed[a:b].copy(),
-                ref_true=ref_true[a:b].copy(),
-                x0=x0,
-                ts=ts,
-                u_min=options.u_min,
-                u_max=options.u_max,
-                geometry=geometry,
-                horizon_outside_m=outside[a:b].copy(),
-            )
-            view = section_extrapolation(section)
-            if view is not None:
-                extrapolation.append(view)
-            names.append(section.name)
-            total_s += (section.steps - 1) * ts
-            if on_section is None:
-                sections.append(section)
-            else:
-                on_section(section)
+    for a, b in _section_bounds(usable, min_rows, max_rows):
+        x0 = np.array([0.0, *ref_true[a]])
+        in_section[a:b] = True
+        geometry = _section_geometry(
+            drive,
+            row_lane[a:b],
+            row_ns[a:b],
+            centre_xy[a:b],
+            heading[a:b],
+            speed[a + n : b + n],
+        )
+        section = PreparedSection(
+            name=f"{name}_{len(names):03d}",
+            t=(t0_ns / NS_PER_S) + t[a:b],
+            v_plan=np.lib.stride_tricks.sliding_window_view(speed, n)[a:b].copy(),
+            ref_plan=ref_plan[a:b].copy(),
+            delta_d=delta_d[a:b].copy(),
+            v_sim=speed[a:b].copy(),
+            ref_true=ref_true[a:b].copy(),
+            x0=x0,
+            ts=ts,
+            u_min=options.u_min,
+            u_max=options.u_max,
+            geometry=geometry,
+            horizon_outside_m=outside[a:b].copy(),
+        )
+        view = section_extrapolation(section)
+        if view is not None:
+            extrapolation.append(view)
+        names.append(section.name)
+        total_s += (section.steps - 1) * ts
+        if on_section is None:
+            sections.append(section)
+        else:
+            on_section(section)
     invalid = {
         "standstill": int(np.sum(~moving)),
         "odometry_gap": int(np.sum(in_gap)),
         "no_fresh_lane_model": int(np.sum(~fresh)),
         **cut,
     }
-    lost_rows = cut["no_usable_lane_model"] + cut["lane_unreadable_at_row"]
+    # The time the unreadable lane models cost: the sections' steps had the rows that lost
+    # their lane been usable (the pieces they split, some too short now, whole again), less
+    # the sections' steps.
+    lost = lane_lost & future_ok
+    had = sum(b - a - 1 for a, b in _section_bounds(usable | lost, min_rows, max_rows))
+    lost_s = (had - sum(b - a - 1 for a, b in _section_bounds(usable, min_rows, max_rows))) * ts
     warnings = list(drive.warnings)
     if not names:
         dropped = f", lane models dropped: {models.counts}" if models.counts else ""
@@ -561,7 +578,7 @@ def prepare_drive(
         dict(models.counts),
         dict(models.examples),
         models.read_in_part,
-        lost_rows * ts,
+        lost_s,
         extrapolation,
     )
 
