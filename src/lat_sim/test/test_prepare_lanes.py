@@ -249,12 +249,16 @@ def test_tune_and_evaluate_run_on_the_hard_drives(
     assert prepare_cli.main([*bags, "-o", str(prepared)]) == 0
     summary = json.loads((prepared / "prepare.json").read_text())
     assert sum(summary["dropped_lane_models"].values()) >= 6
-    capsys.readouterr()
-    cfp = "1,1,1,1,1,1"
-    assert (
-        evaluate_cli.main(["--prepared", str(prepared), "--cfp", cfp, "--dcfp", cfp[:-2], "--json"])
-        == 0
+    assert summary["lane_models_read_in_part"] == sum(
+        b["lane_models_read_in_part"] for b in summary["bags"]
     )
+    printed = capsys.readouterr().out
+    assert (
+        f"read in part (up to where they turn back): {summary['lane_models_read_in_part']}"
+        in printed
+    )
+    weights = ["--cfp", "1,1,1,1,1,1", "--dcfp", "1,1,1,1,1"]
+    assert evaluate_cli.main(["--prepared", str(prepared), *weights, "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert len(result["sections"]) == len(list(prepared.glob("*.npz")))
     assert math.isfinite(result["total_cost"]) and result["total_cost"] > 0

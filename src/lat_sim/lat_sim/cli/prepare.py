@@ -231,6 +231,7 @@ class _LaneTotals(NamedTuple):
 
     dropped_lane_models: dict[str, int]
     lane_time_lost_s: float
+    lane_models_read_in_part: int
     extrapolation: ExtrapolationSummary
 
     @classmethod
@@ -243,6 +244,7 @@ class _LaneTotals(NamedTuple):
         return cls(
             dict(sorted(dropped.items())),
             sum(drive.lane_time_lost_s for drive in drives),
+            sum(drive.lane_models_read_in_part for drive in drives),
             ExtrapolationSummary(views, []),
         )
 
@@ -257,6 +259,11 @@ class _LaneTotals(NamedTuple):
             lines.append(
                 f"lane models dropped: {sum(self.dropped_lane_models.values())} ({counts}); "
                 f"time lost {self.lane_time_lost_s:.1f} s"
+            )
+        if self.lane_models_read_in_part:
+            lines.append(
+                f"lane models read in part (up to where they turn back): "
+                f"{self.lane_models_read_in_part}"
             )
         view = self.extrapolation
         if view.beyond_view_share is not None:
