@@ -37,8 +37,9 @@ is J (paper eq. 11):
    dropped: that row is cut (``lane_unreadable_at_row``), as the planner node
    skips a cycle whose lane it cannot read. A lane that turns back (by more
    than 90 degrees from the vehicle's heading within its view) is read in part,
-   up to where it turns (the reader's rule). A drive fails only when no section
-   is left, with the reasons.
+   up to where it turns by 45 degrees from it (the reader's rule). The reading is
+   :mod:`lat_sim.data.lane_models`'s. A drive fails only when no section is left,
+   with the reasons.
 4. Where a lane model does not reach sigma_N, or starts ahead of the foot,
    the reader continues it (beyond its last point as its fitted cubic, for
    at most ``lane.max_continuation_m``; before its first point, for at most
@@ -72,8 +73,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from lat_planner.lane_geometry import LaneGeometryError, LanePath, LaneReaderOptions, read_lane
-from lat_planner.stamps_and_frames import NS_PER_S, stamp_text
+from lat_planner.lane_geometry import LaneReaderOptions
+from lat_planner.stamps_and_frames import NS_PER_S
 from numpy.typing import NDArray
 
 from lat_sim.closed_loop.section import PreparedSection, SectionGeometry
@@ -84,6 +85,7 @@ from lat_sim.data.bag_types import (
     lane_stamps_ns,
 )
 from lat_sim.data.extrapolation import SectionExtrapolation, section_extrapolation
+from lat_sim.data.lane_models import LaneModels, Refusal, RowPlan, VehicleFrames, row_plan
 from lat_sim.data.true_reference import CurvatureFilterModel, driven_path, smooth_path_states
 from lat_sim.errors import SimError
 
@@ -169,122 +171,6 @@ class PreparedDrive(NamedTuple):
     lane_models_read_in_part: int
     lane_time_lost_s: float
     extrapolation: list[SectionExtrapolation]
-
-
-class _VehicleFrames:
-    """Vehicle poses at lane stamps (the frame each lane estimate was made in)."""
-
-    def __init__(self, odometry: OdometryTrack) -> None:
-        self._t0_ns = int(odometry.stamp_ns[0])
-        self._t_s = (odometry.stamp_ns - self._t0_ns) / NS_PER_S
-        self._x, self._y = odometry.x_m, odometry.y_m
-        self._yaw = np.unwrap(odometry.yaw_rad)
-
-    def at(self, stamp_ns: int) -> tuple[tuple[float, float], float]:
-        """Position (m) and yaw (rad) in ``odom``, linear between odometry samples."""
-        t = (stamp_ns - self._t0_ns) / NS_PER_S
-        x, y = (float(np.interp(t, self._t_s, v)) for v in (self._x, self._y))
-        return (x, y), float(np.interp(t, self._t_s, self._yaw))
-
-
-class _LaneModels:
-    """The drive's lane models read on demand, each once (rows go forward), and those that
-    cannot be read: dropped, with their reason (module docstring, step 3)."""
-
-    def __init__(
-        self, drive: RawDrive, frames: _VehicleFrames, options: LaneReaderOptions, where: str
-    ) -> None:
-        self._drive, self._frames, self._options, self._where = drive, frames, options, where
-        self._read: dict[int, LanePath] = {}
-        self.dropped: dict[int, str] = {}
-        self.used: set[int] = set()
-        self.counts: dict[str, int] = {}
-        self.examples: dict[str, str] = {}
-        self.read_in_part = 0
-
-    def lane(self, i: int) -> LanePath | None:
-        """Lane model i read in the vehicle frame at its stamp, or None if it is dropped."""
-        if i in self.dropped:
-            return None
-        lane = self._read.get(i)
-        if lane is None:
-            model = self._drive.lanes[i]
-            origin, yaw = self._frames.at(model.stamp_ns)
-            try:
-                if not np.isfinite(model.headings_rad).all():
-                    bad = int(np.argmin(np.isfinite(model.headings_rad)))
-                    raise LaneGeometryError(
-                        f"heading of lane point {bad} is not finite", "not_finite"
-                    )
-                lane = read_lane(model.points_xy, origin, yaw, self._options)
-            except LaneGeometryError as err:
-                self.drop(i, err.reason, str(err))
-                return None
-            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
-                self.drop(i, "fit_failed", f"the fit failed: {err}")
-                return None
-            self.read_in_part += lane.read_in_part
-            if len(self._read) > 8:  # the rows' lanes go forward: keep the newest few
-                del self._read[min(self._read)]
-            self._read[i] = lane
-        return lane
-
-    def drop(self, i: int, reason: str, problem: str) -> None:
-        """Drop lane model i (never read again) and count it."""
-        self.dropped[i] = reason
-        self._read.pop(i, None)
-        self.counts[reason] = self.counts.get(reason, 0) + 1
-        if reason not in self.examples:
-            model = self._drive.lanes[i]
-            self.examples[reason] = (
-                f"{self._where} at stamp {stamp_text(model.stamp_ns)}: lane model of "
-                f"{model.points_xy.shape[0]} points: {' '.join(problem.split())}"
-            )
-
-
-class _RowPlan(NamedTuple):
-    """What a row's horizon reads on one lane model."""
-
-    reference: NDArray[np.float64]
-    offset_m: float
-    outside_m: NDArray[np.float64]
-
-
-class _Refusal(NamedTuple):
-    """Why a row has no plan on a lane model: the reason (a key of ``invalid_rows`` or of
-    ``dropped_lane_models``) and, where the lane's reading failed, the problem."""
-
-    reason: str
-    problem: str = ""
-
-
-def _row_plan(
-    lane: LanePath,
-    point_xy: NDArray[np.float64],
-    v_future: NDArray[np.float64],
-    ts: float,
-    true_heading: float,
-) -> _RowPlan | _Refusal:
-    """The row's ``ref_plan`` and ``delta_d`` on ``lane`` (module docstring, steps 3-5), or
-    why not: ``lane_too_short``, ``lane_starts_ahead`` (the row's horizon), ``no_foot``,
-    ``reference_not_finite`` (the lane's reading)."""
-    try:
-        foot = lane.foot(point_xy)
-    except LaneGeometryError as err:
-        return _Refusal("no_foot", str(err))
-    n = v_future.size - 1
-    sigma = foot.arc_length_m + np.concatenate(([0.0], np.cumsum(v_future[:n] * ts)))
-    read = lane.reference(sigma)
-    if not read.valid.all():
-        return _Refusal("lane_too_short" if read.outside_m[-1] > 0 else "lane_starts_ahead")
-    reference = np.stack(
-        [read.heading_rad, read.curvature_1pm, read.curvature_slope_1pm2 * v_future], axis=-1
-    )
-    if not (np.isfinite(reference).all() and math.isfinite(foot.offset_m)):
-        return _Refusal("reference_not_finite", "the fitted lane's reference is not finite")
-    # The lane heading on the same 2 pi branch as the true heading.
-    reference[:, 0] += 2 * np.pi * np.round((true_heading - reference[0, 0]) / (2 * np.pi))
-    return _RowPlan(reference, foot.offset_m, read.outside_m)
 
 
 def _drive_error(drive: RawDrive, message: str) -> PrepareError:
@@ -450,9 +336,9 @@ def prepare_drive(
     base_valid = moving & ~in_gap & fresh & referenced
 
     # Horizon data of every row whose next N rows exist.
-    frames = _VehicleFrames(odometry)
+    frames = VehicleFrames(odometry)
     where = f"{label}: topic {lane_topic}"
-    models = _LaneModels(drive, frames, options.lane, where)
+    models = LaneModels(drive, frames, options.lane, where)
     row_lane = lane_index.copy()
     ref_plan = np.zeros((rows, n + 1, 3))
     outside = np.zeros((rows, n + 1))
@@ -467,23 +353,23 @@ def prepare_drive(
         v_future = speed[k : k + n + 1]
         # The newest lane model that can be read, at most max_lane_age_s old (step 3).
         i = int(lane_index[k])
-        plan: _RowPlan | _Refusal = _Refusal("no_usable_lane_model")
+        plan: RowPlan | Refusal = Refusal("no_usable_lane_model")
         while i >= 0 and (row_ns[k] - lane_stamps[i]) / NS_PER_S <= options.max_lane_age_s:
             lane = models.lane(i)
             if lane is None:
                 i -= 1
                 continue
-            plan = _row_plan(lane, centre_xy[k], v_future, ts, float(ref_true[k, 0]))
-            if isinstance(plan, _Refusal) and plan.problem:  # the lane's reading failed
+            plan = row_plan(lane, centre_xy[k], v_future, ts, float(ref_true[k, 0]))
+            if isinstance(plan, Refusal) and plan.problem:  # the lane's reading failed
                 if i in models.used:  # planned with before: this row is cut, the lane stays
-                    plan = _Refusal("lane_unreadable_at_row")
+                    plan = Refusal("lane_unreadable_at_row")
                     break
                 models.drop(i, plan.reason, f"row t={t[k]:.1f} s: {plan.problem}")
-                plan = _Refusal("no_usable_lane_model")
+                plan = Refusal("no_usable_lane_model")
                 i -= 1
                 continue
             break
-        if isinstance(plan, _Refusal):
+        if isinstance(plan, Refusal):
             cut[plan.reason] += 1
             lane_lost[k] = plan.reason in ("no_usable_lane_model", "lane_unreadable_at_row")
             continue
