@@ -25,12 +25,30 @@ is J (paper eq. 11):
    estimate's stamp (the odometry pose then, the frame a camera reports its
    lane in), it gives ``[theta_ref, kappa_ref, dkappa/ds]`` at sigma_tau, and
    ``kappa_dot_ref = dkappa/ds * v_plan``.
+   A lane model that cannot be read is dropped, with its reason (the reader's
+   ``LaneGeometryError.reason``: ``too_few_points``, ``turns_back``,
+   ``not_finite``, ``out_of_order``, ``no_foot``; ``fit_failed`` where the fit
+   itself fails, ``reference_not_finite`` where it gives NaN): the row plans with
+   the newest lane model before it that can be read, if that is at most
+   ``max_lane_age_s`` old, else the row is cut (``no_usable_lane_model``), which
+   splits the section there; the rows before it keep their plans (a plan needs
+   the recorded future speeds, not the future lanes). A lane model that a row
+   has already planned with and that fails at a later row (its foot) is not
+   dropped: that row is cut (``lane_unreadable_at_row``), as the planner node
+   skips a cycle whose lane it cannot read. A lane that turns back (by more
+   than 90 degrees from the vehicle's heading within its view) is read in part,
+   up to where it turns by 45 degrees from it (the reader's rule). The reading is
+   :mod:`lat_sim.data.lane_models`'s. A drive fails only when no section is left,
+   with the reasons.
 4. Where a lane model does not reach sigma_N, or starts ahead of the foot,
    the reader continues it (beyond its last point as its fitted cubic, for
    at most ``lane.max_continuation_m``; before its first point, for at most
    ``lane.max_backward_m``: :class:`lat_planner.lane_geometry.LaneReaderOptions`).
    A row needing more is invalid (``lane_too_short``, ``lane_starts_ahead``),
-   which cuts the section there.
+   which cuts the section there: ``max_continuation_m`` (50 m) is the limit of
+   extrapolation beyond an estimate's view. Each section keeps how far every
+   horizon point lies beyond (or before) its estimate's points
+   (``horizon_outside_m``; :mod:`lat_sim.data.extrapolation` sums it up).
 5. ``delta_d`` is the signed offset of the true-centreline point from the lane
    estimate at its foot (reference switch, paper eq. 8-9; positive to the left).
 6. Sections are the runs of rows whose next N rows are valid too (the plan
@@ -39,8 +57,9 @@ is J (paper eq. 11):
 
 :func:`prepare_drive` returns the sections, the reader's warnings, the number
 of rows cut for each reason (``invalid_rows``, which ``lat_sim prepare`` writes
-to ``prepare.json``) and the number of usable rows whose horizon reads a
-continued lane (``continued_rows``).
+to ``prepare.json``), the number of usable rows whose horizon reads a
+continued lane (``continued_rows``), the lane models dropped per reason and the
+time their loss cost (``dropped_lane_models``, ``lane_time_lost_s``).
 """
 
 from __future__ import annotations
@@ -54,18 +73,19 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from lat_planner.lane_geometry import LaneGeometryError, LanePath, LaneReaderOptions, read_lane
-from lat_planner.stamps_and_frames import NS_PER_S, stamp_text
+from lat_planner.lane_geometry import LaneReaderOptions
+from lat_planner.stamps_and_frames import NS_PER_S
 from numpy.typing import NDArray
 
 from lat_sim.closed_loop.section import PreparedSection, SectionGeometry
 from lat_sim.data.bag_types import (
     DEFAULT_TOPICS,
-    LaneModel,
     OdometryTrack,
     RawDrive,
     lane_stamps_ns,
 )
+from lat_sim.data.extrapolation import SectionExtrapolation, section_extrapolation
+from lat_sim.data.lane_models import LaneModels, Refusal, RowPlan, VehicleFrames, row_plan
 from lat_sim.data.true_reference import CurvatureFilterModel, driven_path, smooth_path_states
 from lat_sim.errors import SimError
 
@@ -118,11 +138,26 @@ class PreparedDrive(NamedTuple):
             ``standstill``, ``odometry_gap``, ``no_fresh_lane_model``; of the
             other rows, ``lane_too_short``: the horizon reaches farther beyond the
             lane's last point than the reader continues it, ``lane_starts_ahead``:
-            the foot lies farther before its first point).
+            the foot lies farther before its first point, ``no_usable_lane_model``:
+            no lane model at most ``max_lane_age_s`` old could be read,
+            ``lane_unreadable_at_row``: the lane model the rows before planned with
+            fails at this row; module docstring, step 3).
         continued_rows: rows (of the sections) whose horizon reads a continued
             lane: ``beyond_last_point`` and ``before_first_point``.
         section_names: the names of the sections made, in time order.
         duration_s: their total duration, s.
+        dropped_lane_models: lane models dropped, per reason (module docstring, step 3;
+            only lane models that some row needed are read).
+        dropped_lane_examples: the first dropped lane model of each reason: where it is
+            (topic, stamp) and the reader's words, one line.
+        lane_models_read_in_part: lane models read up to where they turn back.
+        lane_time_lost_s: the section time the unreadable lane models cost, s: the
+            sections' duration had the rows that lost their plan for want of a readable
+            lane model (``no_usable_lane_model``, ``lane_unreadable_at_row``) been usable,
+            less their duration (a lost row costs the steps into and out of it, and a
+            piece it leaves shorter than ``min_section_s``).
+        extrapolation: each section's horizon points beyond the view
+            (:func:`lat_sim.data.extrapolation.section_extrapolation`), in time order.
     """
 
     sections: list[PreparedSection]
@@ -131,36 +166,11 @@ class PreparedDrive(NamedTuple):
     continued_rows: dict[str, int]
     section_names: list[str]
     duration_s: float
-
-
-class _VehicleFrames:
-    """Vehicle poses at lane stamps (the frame each lane estimate was made in)."""
-
-    def __init__(self, odometry: OdometryTrack) -> None:
-        self._t0_ns = int(odometry.stamp_ns[0])
-        self._t_s = (odometry.stamp_ns - self._t0_ns) / NS_PER_S
-        self._x, self._y = odometry.x_m, odometry.y_m
-        self._yaw = np.unwrap(odometry.yaw_rad)
-
-    def at(self, stamp_ns: int) -> tuple[tuple[float, float], float]:
-        """Position (m) and yaw (rad) in ``odom``, linear between odometry samples."""
-        t = (stamp_ns - self._t0_ns) / NS_PER_S
-        x, y = (float(np.interp(t, self._t_s, v)) for v in (self._x, self._y))
-        return (x, y), float(np.interp(t, self._t_s, self._yaw))
-
-
-def _read_lane(
-    lane: LaneModel, frames: _VehicleFrames, options: LaneReaderOptions, where: str
-) -> LanePath:
-    """The lane model read in the vehicle frame at its stamp; errors name where it is."""
-    origin, yaw = frames.at(lane.stamp_ns)
-    try:
-        return read_lane(lane.points_xy, origin, yaw, options)
-    except LaneGeometryError as err:
-        count = lane.points_xy.shape[0]
-        raise PrepareError(
-            f"{where} at stamp {stamp_text(lane.stamp_ns)}: lane model of {count} points: {err}"
-        ) from err
+    dropped_lane_models: dict[str, int]
+    dropped_lane_examples: dict[str, str]
+    lane_models_read_in_part: int
+    lane_time_lost_s: float
+    extrapolation: list[SectionExtrapolation]
 
 
 def _drive_error(drive: RawDrive, message: str) -> PrepareError:
@@ -194,6 +204,22 @@ def _section_geometry(
         lane_of_row=lane_of_row.astype(np.int64),
         v_plan_last=np.asarray(v_plan_last, dtype=np.float64).copy(),
     )
+
+
+def _section_bounds(
+    usable: NDArray[np.bool_], min_rows: int, max_rows: int
+) -> list[tuple[int, int]]:
+    """[start, stop) of each section of the usable rows: each run split into equal pieces
+    of at most ``max_rows``, those of fewer than ``min_rows`` dropped (module docstring,
+    step 6)."""
+    bounds = []
+    for start, stop in _runs(usable):
+        if stop - start < min_rows:
+            continue
+        pieces = math.ceil((stop - start) / max_rows)
+        edges = np.linspace(start, stop, pieces + 1).round().astype(int)
+        bounds += [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b - a >= min_rows]
+    return bounds
 
 
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -310,46 +336,51 @@ def prepare_drive(
     base_valid = moving & ~in_gap & fresh & referenced
 
     # Horizon data of every row whose next N rows exist.
-    frames = _VehicleFrames(odometry)
+    frames = VehicleFrames(odometry)
     where = f"{label}: topic {lane_topic}"
-    lane_read: tuple[int, LanePath] | None = None  # rows go forward: one lane at a time
+    models = LaneModels(drive, frames, options.lane, where)
+    row_lane = lane_index.copy()
     ref_plan = np.zeros((rows, n + 1, 3))
+    outside = np.zeros((rows, n + 1))
     delta_d = np.zeros(rows)
     plan_valid = np.zeros(rows, dtype=bool)
-    beyond_last = np.zeros(rows, dtype=bool)
-    before_first = np.zeros(rows, dtype=bool)
-    too_short = starts_ahead = 0
+    lane_lost = np.zeros(rows, dtype=bool)  # no plan for want of a readable lane model
+    cut = {"lane_too_short": 0, "lane_starts_ahead": 0}
+    cut |= {"no_usable_lane_model": 0, "lane_unreadable_at_row": 0}
     for k in range(rows - n):
         if not base_valid[k]:
             continue
-        i = int(lane_index[k])
-        if lane_read is None or lane_read[0] != i:
-            lane_read = (i, _read_lane(drive.lanes[i], frames, options.lane, where))
-        lane = lane_read[1]
-        try:
-            foot = lane.foot(centre_xy[k])
-        except LaneGeometryError as err:
-            stamp = stamp_text(drive.lanes[i].stamp_ns)
-            raise PrepareError(f"{where} at stamp {stamp}: row t={t[k]:.1f} s: {err}") from err
         v_future = speed[k : k + n + 1]
-        sigma = foot.arc_length_m + np.concatenate(([0.0], np.cumsum(v_future[:n] * ts)))
-        read = lane.reference(sigma)
-        if not read.valid.all():
-            if read.outside_m[-1] > 0:
-                too_short += 1
-            else:
-                starts_ahead += 1
+        # The newest lane model that can be read, at most max_lane_age_s old (step 3).
+        i = int(lane_index[k])
+        plan: RowPlan | Refusal = Refusal("no_usable_lane_model")
+        while i >= 0 and (row_ns[k] - lane_stamps[i]) / NS_PER_S <= options.max_lane_age_s:
+            lane = models.lane(i)
+            if lane is None:
+                i -= 1
+                continue
+            plan = row_plan(lane, centre_xy[k], v_future, ts, float(ref_true[k, 0]))
+            if isinstance(plan, Refusal) and plan.problem:  # the lane's reading failed
+                if i in models.used:  # planned with before: this row is cut, the lane stays
+                    plan = Refusal("lane_unreadable_at_row")
+                    break
+                models.drop(i, plan.reason, f"row t={t[k]:.1f} s: {plan.problem}")
+                plan = Refusal("no_usable_lane_model")
+                i -= 1
+                continue
+            break
+        if isinstance(plan, Refusal):
+            cut[plan.reason] += 1
+            lane_lost[k] = plan.reason in ("no_usable_lane_model", "lane_unreadable_at_row")
             continue
-        reference = np.stack(
-            [read.heading_rad, read.curvature_1pm, read.curvature_slope_1pm2 * v_future], axis=-1
-        )
-        # The lane heading on the same 2 pi branch as the true heading.
-        reference[:, 0] += 2 * np.pi * np.round((ref_true[k, 0] - reference[0, 0]) / (2 * np.pi))
-        ref_plan[k] = reference
-        delta_d[k] = foot.offset_m
+        models.used.add(i)
+        row_lane[k] = i
+        ref_plan[k] = plan.reference
+        outside[k] = plan.outside_m
+        delta_d[k] = plan.offset_m
         plan_valid[k] = True
-        beyond_last[k] = read.outside_m[-1] > 0
-        before_first[k] = read.outside_m[0] < 0
+    beyond_last = outside[:, -1] > 0
+    before_first = outside[:, 0] < 0
 
     # A row is usable if its plan is valid and its next N rows are valid drive.
     window = np.lib.stride_tricks.sliding_window_view(base_valid, n + 1)
@@ -361,65 +392,81 @@ def prepare_drive(
     sections: list[PreparedSection] = []
     names: list[str] = []
     total_s = 0.0
+    extrapolation: list[SectionExtrapolation] = []
     in_section = np.zeros(rows, dtype=bool)
-    for start, stop in _runs(usable):
-        length = stop - start
-        if length < min_rows:
-            continue
-        pieces = math.ceil(length / max_rows)
-        bounds = np.linspace(start, stop, pieces + 1).round().astype(int)
-        for a, b in itertools.pairwise(bounds):
-            if b - a < min_rows:
-                continue
-            x0 = np.array([0.0, *ref_true[a]])
-            in_section[a:b] = True
-            geometry = _section_geometry(
-                drive,
-                lane_index[a:b],
-                row_ns[a:b],
-                centre_xy[a:b],
-                heading[a:b],
-                speed[a + n : b + n],
-            )
-            section = PreparedSection(
-                name=f"{name}_{len(names):03d}",
-                t=(t0_ns / NS_PER_S) + t[a:b],
-                v_plan=np.lib.stride_tricks.sliding_window_view(speed, n)[a:b].copy(),
-                ref_plan=ref_plan[a:b].copy(),
-                delta_d=delta_d[a:b].copy(),
-                v_sim=speed[a:b].copy(),
-                ref_true=ref_true[a:b].copy(),
-                x0=x0,
-                ts=ts,
-                u_min=options.u_min,
-                u_max=options.u_max,
-                geometry=geometry,
-            )
-            names.append(section.name)
-            total_s += (section.steps - 1) * ts
-            if on_section is None:
-                sections.append(section)
-            else:
-                on_section(section)
+    for a, b in _section_bounds(usable, min_rows, max_rows):
+        x0 = np.array([0.0, *ref_true[a]])
+        in_section[a:b] = True
+        geometry = _section_geometry(
+            drive,
+            row_lane[a:b],
+            row_ns[a:b],
+            centre_xy[a:b],
+            heading[a:b],
+            speed[a + n : b + n],
+        )
+        section = PreparedSection(
+            name=f"{name}_{len(names):03d}",
+            t=(t0_ns / NS_PER_S) + t[a:b],
+            v_plan=np.lib.stride_tricks.sliding_window_view(speed, n)[a:b].copy(),
+            ref_plan=ref_plan[a:b].copy(),
+            delta_d=delta_d[a:b].copy(),
+            v_sim=speed[a:b].copy(),
+            ref_true=ref_true[a:b].copy(),
+            x0=x0,
+            ts=ts,
+            u_min=options.u_min,
+            u_max=options.u_max,
+            geometry=geometry,
+            horizon_outside_m=outside[a:b].copy(),
+        )
+        view = section_extrapolation(section)
+        if view is not None:
+            extrapolation.append(view)
+        names.append(section.name)
+        total_s += (section.steps - 1) * ts
+        if on_section is None:
+            sections.append(section)
+        else:
+            on_section(section)
     invalid = {
         "standstill": int(np.sum(~moving)),
         "odometry_gap": int(np.sum(in_gap)),
         "no_fresh_lane_model": int(np.sum(~fresh)),
-        "lane_too_short": too_short,
-        "lane_starts_ahead": starts_ahead,
+        **cut,
     }
+    # The time the unreadable lane models cost: the sections' steps had the rows that lost
+    # their lane been usable (the pieces they split, some too short now, whole again), less
+    # the sections' steps.
+    lost = lane_lost & future_ok
+    had = sum(b - a - 1 for a, b in _section_bounds(usable | lost, min_rows, max_rows))
+    lost_s = (had - sum(b - a - 1 for a, b in _section_bounds(usable, min_rows, max_rows))) * ts
     warnings = list(drive.warnings)
     if not names:
+        dropped = f", lane models dropped: {models.counts}" if models.counts else ""
+        example = "".join(f"; first {r}: {e}" for r, e in models.examples.items())
         raise _drive_error(
             drive,
             f"{label}: no section of at least {options.min_section_s} s "
-            f"(rows {rows}, invalid: {invalid})",
+            f"(rows {rows}, invalid: {invalid}{dropped}{example})",
         )
     continued = {
         "beyond_last_point": int(np.sum(beyond_last & in_section)),
         "before_first_point": int(np.sum(before_first & in_section)),
     }
-    return PreparedDrive(sections, warnings, invalid, continued, names, total_s)
+    return PreparedDrive(
+        sections,
+        warnings,
+        invalid,
+        continued,
+        names,
+        total_s,
+        dict(models.counts),
+        dict(models.examples),
+        models.read_in_part,
+        lost_s,
+        extrapolation,
+    )
 
 
 def section_name(bag: Path) -> str:
