@@ -20,8 +20,8 @@ from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
 from lat_sim.data.perception import PerceptionErrorModel
 from lat_sim.data.prepare import PrepareError, PrepareOptions, prepare_drive
 
-from . import hard_drives
-from .drive_records import write_drive
+from .. import hard_drives
+from ..drive_records import write_drive
 
 N = PrepareOptions().horizon_steps
 TS = PrepareOptions().sample_time_s
@@ -315,7 +315,7 @@ def test_the_continuation_limit_cuts_the_rows_that_would_extrapolate_farther(
 
 # -- lanes readable before read as before -------------------------------------------------
 
-BAGS = Path(__file__).resolve().parents[3] / "bags"
+BAGS = Path(__file__).resolve().parents[4] / "bags"
 # Of each sample bag's sections, prepared before issue 21 (commit 3cb7adb): rows,
 # sum |ref_plan|, sum |delta_d|, sum |ref_true|. The code of this commit gives every
 # array of every section bit for bit (sha256 compared when it was written); the test

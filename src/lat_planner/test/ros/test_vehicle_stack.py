@@ -196,7 +196,7 @@ class VehicleStack:
 def timer_planner(session_domain_id: int) -> Iterator[object]:
     from lat_planner.ros.launch import start_planner
 
-    config = Path(__file__).resolve().parents[1] / "config" / "planner.yaml"
+    config = Path(__file__).resolve().parents[2] / "config" / "planner.yaml"
     process = start_planner(
         config,
         namespace=NAMESPACE,
@@ -267,7 +267,7 @@ def test_a_signal_while_it_plans_ends_it_cleanly(signal_name: str, session_domai
 
     from lat_planner.ros.launch import start_planner
 
-    config = Path(__file__).resolve().parents[1] / "config" / "planner.yaml"
+    config = Path(__file__).resolve().parents[2] / "config" / "planner.yaml"
     rng = random.Random(20)
     for attempt in range(3):
         process = start_planner(
