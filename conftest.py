@@ -1,12 +1,12 @@
 """Workspace-wide test set-up (every package's tests and test/).
 
 - DDS stays on loopback and each session has a domain id of its own, set
-  before anything can start DDS (DESIGN section 6).
+  before anything can start DDS (design section 6).
 - Tests marked ``ros`` import rclpy or ROS message packages, or start nodes;
   every other test runs without them. A session that selects no ``ros`` test
   (``pytest -m "not ros"``, or any run of core tests alone) fails at the end
   if rclpy or a ROS message package was imported anyway, naming the modules:
-  the cores must stay importable and testable without ROS (STYLE 1).
+  the cores must stay importable and testable without ROS (style section 1).
 - Tests marked ``slow`` (seconds each: the sample bags remade, every
   installed executable started, the evaluator contract at the search-space
   corners) run in the full suite (no ``-m``). A ``-m`` selection that does not

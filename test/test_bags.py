@@ -87,5 +87,28 @@ def test_sample_bag_is_remade_byte_for_byte(
     assert make_bag_cli.main(args) == 0, capsys.readouterr().err
     comparison = filecmp.dircmp(ROOT / "bags" / name, tmp_path / name)
     assert not comparison.left_only and not comparison.right_only
-    for file in comparison.common_files:
-        assert filecmp.cmp(ROOT / "bags" / name / file, tmp_path / name / file, shallow=False), file
+    same = [
+        filecmp.cmp(ROOT / "bags" / name / file, tmp_path / name / file, shallow=False)
+        for file in comparison.common_files
+    ]
+    if all(same):
+        return  # byte for byte: the machine kind that made them
+    # numpy and OpenBLAS choose kernels by CPU (AVX-512 or not): on another CPU kind the
+    # remade bag's floats may differ in their last bits, which the real drives' fits
+    # amplify (measured on an AMD EPYC against the committed Intel-made bags: odometry
+    # positions 5.1e-9 m, yaws 2.5e-10 rad, lane points 1.2e-8 m; stamps, speeds and
+    # message counts identical). Then every message is held to those scales instead.
+    committed, remade = committed_drive(name), read_raw_bag(tmp_path / name)
+    np.testing.assert_array_equal(remade.odometry.stamp_ns, committed.odometry.stamp_ns)
+    np.testing.assert_array_equal(remade.odometry.speed_mps, committed.odometry.speed_mps)
+    for field in ("x_m", "y_m"):
+        np.testing.assert_allclose(
+            getattr(remade.odometry, field), getattr(committed.odometry, field), rtol=0, atol=1e-7
+        )
+    np.testing.assert_allclose(
+        remade.odometry.yaw_rad, committed.odometry.yaw_rad, rtol=0, atol=1e-8
+    )
+    assert len(remade.lanes) == len(committed.lanes)
+    for ours, theirs in zip(remade.lanes, committed.lanes, strict=True):
+        assert ours.stamp_ns == theirs.stamp_ns
+        np.testing.assert_allclose(ours.points_xy, theirs.points_xy, rtol=0, atol=1e-7)

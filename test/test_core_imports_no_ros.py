@@ -1,4 +1,4 @@
-"""The cores import no ROS (STYLE 1, DESIGN section 4): in a fresh interpreter,
+"""The cores import no ROS (style section 1, design section 4): in a fresh interpreter,
 importing every core module (see :mod:`workspace_modules` for the rule that
 sets the ROS-facing ones apart) leaves rclpy and every ROS message package
 out of ``sys.modules``. The conftest checks the same of a whole test session

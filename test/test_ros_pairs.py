@@ -1,5 +1,5 @@
 """The tuner's ros backend (lat_tuner.backends.ros_pairs; its test lives here,
-with the other tests that start nodes): the same cost as in process (DESIGN
+with the other tests that start nodes): the same cost as in process (design
 section 5, "ROS == offline", 1e-3 relative in J); pairs in namespaces; the tuned
 parameter file loads into a planner with exactly its values."""
 

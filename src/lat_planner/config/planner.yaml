@@ -1,4 +1,4 @@
-# Default parameters of the lat_planner node (DESIGN section 4):
+# Default parameters of the lat_planner node (design section 4):
 #   planner --ros-args --params-file share/lat_planner/config/planner.yaml
 # CFP = the paper's DCFP set A (Table 1) used unchanged, beta = 1; no input
 # bounds; N = 30 steps of Ts = 0.1 s. Weights are doubles: write 5.0, not 5.

@@ -1,4 +1,4 @@
-"""The planner's diagnostics summary over a window of cycles (DESIGN section 4); no ROS.
+"""The planner's diagnostics summary over a window of cycles (design section 4); no ROS.
 
 The node publishes one summary about once a second on ``/diagnostics`` (the
 per-cycle status goes to ``~/cycle_status``). Its level, by documented

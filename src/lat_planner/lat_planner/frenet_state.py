@@ -1,4 +1,4 @@
-"""The planner's problem of one step from what a vehicle knows (DESIGN section 4); no ROS.
+"""The planner's problem of one step from what a vehicle knows (design section 4); no ROS.
 
 A vehicle stack gives the planner its pose and motion in frame ``odom``, the
 lane centre estimated by the camera as geometry in ``odom``, and the

@@ -1,8 +1,8 @@
-"""Reading a lane path: foot point, lateral offset and the reference ahead (DESIGN sections 3-4).
+"""Reading a lane path: foot point, lateral offset and the reference ahead (design sections 3-4).
 
 One reader for ``prepare`` (offline) and the planner node (online), importing no
 ROS. Input: a lane path (``nav_msgs/Path`` points in ``odom``, ordered along the
-lane, DESIGN section 3) and the vehicle frame (position and yaw in ``odom``).
+lane, design section 3) and the vehicle frame (position and yaw in ``odom``).
 Output: the foot of a point on the lane (its arc length and the signed lateral
 offset ``d``, positive to the left of the lane: ``Delta_d`` of the reference
 switch, paper eq. 8-9) and ``[theta_ref, kappa_ref, dkappa/ds]`` at arc lengths
@@ -11,7 +11,7 @@ is ``dkappa/ds`` times the planned speed).
 
 Method. In the vehicle frame (x forward along the vehicle's yaw, y to the left)
 a lane is the graph ``y(x)`` of its lateral offset, the form in which a lane
-camera reports it (a cubic ``c0 + c1 x + c2 x^2 + c3 x^3``, DESIGN section 3).
+camera reports it (a cubic ``c0 + c1 x + c2 x^2 + c3 x^3``, design section 3).
 ``y(x)`` is fitted by least squares with a quintic spline (scipy
 ``make_lsq_spline``, interior knots about ``knot_spacing_m`` apart): local
 polynomials joined with four continuous derivatives and no boundary

@@ -1,4 +1,4 @@
-"""Parameters of the planner node (DESIGN section 4) as one validated value.
+"""Parameters of the planner node (design section 4) as one validated value.
 
 The node declares one ROS parameter per field of :class:`PlannerParameters`
 (name, type, description and range from :data:`PARAMETER_SPECS`, so each is
@@ -113,7 +113,7 @@ PARAMETER_SPECS: dict[str, ParameterSpec] = {
 
 @dataclass(frozen=True)
 class PlannerParameters:
-    """CFP, input bounds, horizon and sample time of the planner (DESIGN section 4).
+    """CFP, input bounds, horizon and sample time of the planner (design section 4).
 
     Weights and decay as in :class:`~lat_planner.weights.CostFunctionParameters`;
     ``u_min``/``u_max`` in 1/(m s^2) (infinite: no bound); ``horizon_steps`` N;
@@ -274,7 +274,7 @@ class PlannerParameters:
         return cls(**arguments)
 
 
-# Start-up settings of the node (fixed for its life; DESIGN section 4). Ages and spans in
+# Start-up settings of the node (fixed for its life; design section 4). Ages and spans in
 # s. Defaults: odometry at 50 Hz may lose a few messages (0.1 s); a 15 Hz lane estimate
 # delivered 60 ms late is 0.13 s old at worst (0.5 s, the lock-step default since the
 # start); a plan at 10 Hz (0.5 s); stamps of processes on one clock agree (0.05 s ahead at

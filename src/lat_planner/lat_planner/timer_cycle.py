@@ -1,4 +1,4 @@
-"""The inputs of a timer-mode planning cycle (DESIGN section 4, ``cycle_mode: timer``); no ROS.
+"""The inputs of a timer-mode planning cycle (design section 4, ``cycle_mode: timer``); no ROS.
 
 A vehicle's sensors do not share stamps: odometry comes at 50 Hz, the camera's
 lane estimate at 15 Hz stamped at capture and delivered late, a longitudinal

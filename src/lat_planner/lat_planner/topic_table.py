@@ -1,4 +1,4 @@
-"""The one topic table of the planner graph (DESIGN section 4); imports no ROS.
+"""The one topic table of the planner graph (design section 4); imports no ROS.
 
 For each topic: its relative name (remappable; ``~/`` is the planner node's own
 namespace), the message type it carries, whether it is a planner input or

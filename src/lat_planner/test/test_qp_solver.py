@@ -1,4 +1,4 @@
-"""The QP solvers (DESIGN section 5, "QP"): OSQP's solution of the condensed
+"""The QP solvers (design section 5, "QP"): OSQP's solution of the condensed
 eq. 3 equals the dense KKT solution without bounds and the exact box-constrained
 least-squares solution with active bounds; the dense and BVLS helpers agree."""
 

@@ -1,6 +1,6 @@
 """The structured QP solve (Riccati + exact active set) against independent oracles.
 
-Contract (DESIGN section 5): the plan equals the dense / active-set solution of
+Contract (design section 5): the plan equals the dense / active-set solution of
 eq. 3; plans are compared to 1e-9 relative to their scale, as the node's plan
 is held to the core's.
 """

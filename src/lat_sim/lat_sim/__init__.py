@@ -1,7 +1,7 @@
 """Closed-loop simulation of the lateral planner along the true lane centre, and its data.
 
 The upper level of the paper's bilevel problem (eq. 8-11) with lat_planner's
-core as the planner at every step, and the data it runs on (DESIGN sections
+core as the planner at every step, and the data it runs on (design sections
 2-3); lat_tuner's objective is built from it:
 
 - ``closed_loop/``: prepared sections, the reference switch, the closed loop,

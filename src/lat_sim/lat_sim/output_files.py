@@ -180,6 +180,7 @@ def probe_output(path: str | Path, folder: bool = True) -> None:
             system does not let one write, such as one under ``/proc``).
     """
     path = Path(path)
+    above = path  # where the error is, should the first look at the path fail
     try:
         if folder and path.exists() and not path.is_dir():
             raise OutputFolderError(f"cannot write to {path}: it exists and is not a folder")

@@ -154,7 +154,7 @@ def test_probe_output_says_in_one_line_why_an_output_cannot_be_written(
     with pytest.raises(OutputFolderError, match="cannot write to /proc/x: "):
         probe_output(Path("/proc/x"))
     (tmp_path / "full").mkdir()
-    full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]
+    full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]  # the full_disk fixture is typed object
     with pytest.raises(OutputFolderError, match=r"full/out: No space left on device$"):
         probe_output(tmp_path / "full" / "out")
     assert list((tmp_path / "full").iterdir()) == []

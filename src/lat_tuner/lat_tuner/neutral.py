@@ -18,7 +18,7 @@ optimised planner on the test data (0.119 m, 5.86e-3, 0.591e-3, 1.33e-3).
 
 The closed loop is :func:`lat_sim.closed_loop.simulation.run_closed_loop` with
 the planner solved by :mod:`lat_planner.structured_qp` (Riccati recursion with
-an exact active set: the OSQP planner's plan to 1e-9, DESIGN section 5), about
+an exact active set: the OSQP planner's plan to 1e-9, design section 5), about
 twenty times faster than OSQP at every step.
 """
 

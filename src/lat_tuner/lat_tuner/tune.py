@@ -165,7 +165,7 @@ def tune(
     tuned = cfp_from_variables(outcome.variables)
     train_figures, feasible = None, None
     if limits:
-        train_figures = figures_of(backend, tuned)  # type: ignore[arg-type]
+        train_figures = figures_of(backend, tuned)  # type: ignore[arg-type]  # limits imply a FigureBackend, checked where the objective is made
         figures = np.array([[train_figures[n] for n in LIMIT_NAMES]])
         feasible = bool(total_violation(figures, limits)[0] == 0.0)
     return TuneResult(

@@ -4,7 +4,7 @@ The tuned weights are set on a freshly started, installed planner node through
 its standard parameter services (what ``ros2 param set`` uses) and the data are
 replayed through it in lock-step (:class:`lat_tuner.backends.ros_pairs.RosBackend`,
 one pair). Its J must equal the offline reference evaluator's J of the same CFP
-to the contract "ROS == offline" (DESIGN section 5, 1e-3 relative): a mismatch
+to the contract "ROS == offline" (design section 5, 1e-3 relative): a mismatch
 is an error, which is how "parameter accepted but never applied" shows.
 """
 

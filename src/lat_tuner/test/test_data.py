@@ -135,7 +135,7 @@ def test_sections_one_planner_cannot_run_are_refused_naming_two(
     tmp_path: Path, small_data: tuple, change: object, what: str
 ) -> None:
     sections = list(small_data[0] + small_data[1])
-    sections[3] = change(sections[3])  # type: ignore[operator]
+    sections[3] = change(sections[3])  # type: ignore[operator]  # the wrapped callable is typed object in the test
     for section in sections:
         save_section(section, tmp_path / "mixed" / f"{section.name}.npz")
     first, other = sorted(s.name for s in sections)[0], sections[3].name

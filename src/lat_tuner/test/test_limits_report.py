@@ -30,7 +30,7 @@ PATHS = {
 def _figure(block: dict, name: str) -> float:
     for key in PATHS[name]:
         block = block[key]
-    return float(block)  # type: ignore[arg-type]
+    return float(block)  # type: ignore[arg-type]  # a test double passed where the real type is declared
 
 
 def _tune(out: Path, *options: str) -> dict:

@@ -62,7 +62,7 @@ def test_tuning_improves_the_training_cost_and_is_deterministic(small_data: tupl
     ]
     start = evaluate_reference(train, first.initial_cfp, dcfp).total_cost
     best = evaluate_reference(train, first.tuned_cfp, dcfp).total_cost
-    # The search's cost (fast evaluator) is the reference cost to 1e-6 (DESIGN section 5).
+    # The search's cost (fast evaluator) is the reference cost to 1e-6 (design section 5).
     assert best == pytest.approx(first.outcome.cost, rel=1e-6)
     assert best < 0.95 * start  # the start (DCFP) is in the population; DE found better
     other = tune(train, dcfp, DESettings(seed=4, popsize=4, maxiter=15, tol=0.0), backend)
@@ -195,9 +195,9 @@ def test_a_limit_every_candidate_holds_leaves_the_search_as_it_was(
 
     train, _ = small_data
     dcfp = paper_dcfp("A")
-    free = tune(train, dcfp, settings, InProcessBackend(train, dcfp))  # type: ignore[arg-type]
+    free = tune(train, dcfp, settings, InProcessBackend(train, dcfp))  # type: ignore[arg-type]  # a test double passed where the real type is declared
     loose = (RideLimit("offset_peak", 1e6),)
-    held = tune(train, dcfp, settings, InProcessBackend(train, dcfp), limits=loose)  # type: ignore[arg-type]
+    held = tune(train, dcfp, settings, InProcessBackend(train, dcfp), limits=loose)  # type: ignore[arg-type]  # a test double passed where the real type is declared
     assert [(g.best_cost, g.mean_cost, g.evaluations) for g in held.outcome.history] == [
         (g.best_cost, g.mean_cost, g.evaluations) for g in free.outcome.history
     ]

@@ -1,4 +1,4 @@
-"""The planner's ROS 2 shell (DESIGN section 4): messages in, core calls, messages out.
+"""The planner's ROS 2 shell (design section 4): messages in, core calls, messages out.
 
 - ``topics``: the one definition of what each topic carries, with its encoders
   and decoders;

@@ -1,4 +1,4 @@
-"""``lat_planner planner``: the ROS 2 shell around the planner core (DESIGN section 4).
+"""``lat_planner planner``: the ROS 2 shell around the planner core (design section 4).
 
 Run::
 

@@ -1,4 +1,4 @@
-"""The planner's topics: the one definition of what each message carries (DESIGN section 4).
+"""The planner's topics: the one definition of what each message carries (design section 4).
 
 Every field keeps its message type's own meaning, so a raw bag, RViz,
 Foxglove and a vehicle stack work unchanged. Names are relative: a node

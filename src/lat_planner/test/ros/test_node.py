@@ -1,7 +1,7 @@
 """The planner node (the installed ``planner`` executable, on loopback): a bad
 params file fails with one line; parameters swap whole from the next cycle and a
 bad set is rejected with its reason, changing nothing; every plan equals the
-core's plan of the same step to 1e-9 (DESIGN section 5, "node plan == core plan").
+core's plan of the same step to 1e-9 (design section 5, "node plan == core plan").
 
 The planner runs on the session's ROS_DOMAIN_ID (conftest ``planner``/``sim``).
 """
@@ -52,7 +52,7 @@ def offline_plans(section: object, states: np.ndarray, cfp: object) -> np.ndarra
 
 
 def assert_same_plan(got: np.ndarray, want: np.ndarray, k: int) -> None:
-    # Node plan == core plan (DESIGN section 5): 1e-9 of the plan's scale.
+    # Node plan == core plan (design section 5): 1e-9 of the plan's scale.
     # Measured here: about 1e-13 (quaternion headings, v kappa / v, (alpha - a kappa) / v).
     scale = np.nanmax(np.abs(want), axis=0)
     np.testing.assert_allclose(
@@ -680,7 +680,7 @@ def test_lifecycle_transitions_through_the_standard_services(
         assert change_state.wait_for_service(timeout_sec=30.0)
 
         def call(client: object, request: object) -> object:
-            future = client.call_async(request)  # type: ignore[attr-defined]
+            future = client.call_async(request)  # type: ignore[attr-defined]  # rclpy's untyped objects
             node._spinner.spin_until_future_complete(future, timeout_sec=30.0)
             assert future.done(), "no answer"
             return future.result()

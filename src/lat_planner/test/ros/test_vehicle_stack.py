@@ -112,7 +112,7 @@ class VehicleStack:
 
     @staticmethod
     def _stamp(msg_stamp: object, ns: int) -> None:
-        msg_stamp.sec, msg_stamp.nanosec = divmod(ns, 1_000_000_000)  # type: ignore[attr-defined]
+        msg_stamp.sec, msg_stamp.nanosec = divmod(ns, 1_000_000_000)  # type: ignore[attr-defined]  # rclpy's untyped objects
 
     def _publish_odom(self) -> None:
         from nav_msgs.msg import Odometry
@@ -222,7 +222,7 @@ def test_a_vehicle_stack_gets_plans_of_the_circle(
             stack.odom_pub.get_subscription_count() < 1
             or stack.node.count_publishers(f"{NAMESPACE}/lat_planner/trajectory") < 1
         ):
-            assert timer_planner.poll() is None, timer_planner.exit_reason()  # type: ignore[attr-defined]
+            assert timer_planner.poll() is None, timer_planner.exit_reason()  # type: ignore[attr-defined]  # rclpy's untyped objects
             assert time.monotonic() < deadline, "the planner did not connect"
             stack.executor.spin_once(timeout_sec=0.05)
         begin = time.monotonic()

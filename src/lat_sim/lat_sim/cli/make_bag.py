@@ -83,6 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.lane_rate <= 0.0:
         fail(PROG, f"--lane-rate must be > 0, got {args.lane_rate}", 2)
     output = args.output
+    existed = output.exists()
     try:
         probe_output(output)
         with folder_lock(output, PROG):
@@ -99,7 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SimError as err:
         fail(PROG, str(err))
     except KeyboardInterrupt:
-        fail(PROG, f"interrupted; {output} is as it was", 130)
+        fail(PROG, f"interrupted; {output} {'is as it was' if existed else 'was not written'}", 130)
     print(output)
     return 0
 

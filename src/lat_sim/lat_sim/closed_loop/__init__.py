@@ -1,6 +1,6 @@
 """The closed loop of paper eq. 10 and its cost J (eq. 11) on prepared sections; no ROS.
 
-- ``section``: the prepared-section ``.npz`` (DESIGN section 3), with its
+- ``section``: the prepared-section ``.npz`` (design section 3), with its
   optional geometry;
 - ``reference_switch``: ``x^(k) = x^sim + [Delta_d, 0, 0, 0]`` and Delta_d (eq. 8-9);
 - ``simulation``: the closed loop, written once, with the planner as a function;

@@ -1,4 +1,4 @@
-"""The closed-loop cost J of a section (paper eq. 11, DCFP of eq. 12-13; DESIGN section 2)."""
+"""The closed-loop cost J of a section (paper eq. 11, DCFP of eq. 12-13; design section 2)."""
 
 from __future__ import annotations
 

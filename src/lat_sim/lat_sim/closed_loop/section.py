@@ -1,4 +1,4 @@
-"""Prepared sections: the exchangeable ``.npz`` of DESIGN section 3.
+"""Prepared sections: the exchangeable ``.npz`` of design section 3.
 
 One file per continuous section of M rows (k = 0..M-1) and horizon N:
 
@@ -405,7 +405,7 @@ def load_section(path: str | Path) -> PreparedSection:
 
 
 def save_section(section: PreparedSection, path: str | Path) -> Path:
-    """Write ``section`` as an uncompressed ``.npz`` with the arrays of DESIGN section 3.
+    """Write ``section`` as an uncompressed ``.npz`` with the arrays of design section 3.
 
     The file is written whole or not at all (a temporary file renamed over ``path``; a
     link at ``path`` is replaced, not written through): a failure or an interrupt never

@@ -1,4 +1,4 @@
-"""From recorded or synthetic drives to prepared sections (DESIGN section 3); no ROS.
+"""From recorded or synthetic drives to prepared sections (design section 3); no ROS.
 
 Raw bags: ``bag_types`` (the values and the typestore), ``bag_checks`` (the
 raw-bag contract), ``bag_records`` (undecoded records per topic),

@@ -1,4 +1,4 @@
-"""The raw-bag contract (DESIGN section 3) as checks that the reader and the writer share.
+"""The raw-bag contract (design section 3) as checks that the reader and the writer share.
 
 What the contract asks of the values: header stamps strictly increasing per topic and
 within the range a header holds, every used field finite (a speed of 0 or below is a
@@ -94,7 +94,7 @@ def check_track(label: str, topic: str, track: OdometryTrack, bag_ns: NDArray[np
     """Raise BagError for the first row that is not finite or not later than the one before.
 
     Any finite speed passes: a standstill (0, or a reversing speed) is recorded data,
-    and ``prepare`` splits sections there (DESIGN section 3).
+    and ``prepare`` splits sections there (design section 3).
     """
     for name in TRACK_FLOAT_FIELDS:
         values = getattr(track, name)

@@ -1,4 +1,4 @@
-"""Reading a raw bag (DESIGN section 3) into a checked :class:`~lat_sim.data.bag_types.RawDrive`.
+"""Reading a raw bag (design section 3) into a checked :class:`~lat_sim.data.bag_types.RawDrive`.
 
 :func:`read_raw_bag` takes the message records of the two topics
 (:mod:`lat_sim.data.bag_records`), decodes them with the explicit ROS 2 Jazzy typestore

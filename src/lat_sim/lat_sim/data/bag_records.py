@@ -1,4 +1,4 @@
-"""Serialised message records of a raw bag's topics (DESIGN section 3), still undecoded.
+"""Serialised message records of a raw bag's topics (design section 3), still undecoded.
 
 :func:`read_topic_records` finds the storage of a bag (a rosbag2 directory, or one
 ``.mcap`` or ``.db3`` file), reads it with ``rosbags`` and keeps, per wanted topic, the

@@ -1,4 +1,4 @@
-"""Raw-bag value types (DESIGN section 3): what a raw bag holds, as plain values.
+"""Raw-bag value types (design section 3): what a raw bag holds, as plain values.
 
 A raw bag holds two topics, both in one fixed frame (``odom`` unless configured):
 
@@ -252,5 +252,5 @@ class BagTopics:
             raise BagError("frame must not be empty")
 
 
-#: The topic and frame names of DESIGN section 3 (frozen, so safe as a shared default).
+#: The topic and frame names of design section 3 (frozen, so safe as a shared default).
 DEFAULT_TOPICS = BagTopics()

@@ -1,4 +1,4 @@
-"""Writing a raw bag (DESIGN section 3) from a :class:`~lat_sim.data.bag_types.RawDrive`.
+"""Writing a raw bag (design section 3) from a :class:`~lat_sim.data.bag_types.RawDrive`.
 
 :func:`write_raw_bag` checks the drive against the raw-bag contract
 (:mod:`lat_sim.data.bag_checks`) first, so every bag it writes reads back, then writes it

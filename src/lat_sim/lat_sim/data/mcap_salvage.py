@@ -1,4 +1,4 @@
-"""Salvage of a truncated MCAP file (DESIGN section 3: raw bags a recorder left cut short).
+"""Salvage of a truncated MCAP file (design section 3: raw bags a recorder left cut short).
 
 rosbags needs an MCAP file's footer and summary to open it; a recorder that died leaves
 neither. The ``mcap`` library's ``StreamReader`` reads records in file order and needs no

@@ -1,4 +1,4 @@
-"""A camera-like lane model: the exact centreline plus a cubic error (DESIGN section 3).
+"""A camera-like lane model: the exact centreline plus a cubic error (design section 3).
 
 What a production lane camera reports. Per frame, a lane camera (e.g. the
 Mobileye lane messages of its standard CAN output protocol: lane position C0,

@@ -1,4 +1,4 @@
-"""Preparing raw drives for tuning (paper section 5.1, DESIGN section 3).
+"""Preparing raw drives for tuning (paper section 5.1, design section 3).
 
 From a raw drive (odometry + lane models, :mod:`lat_sim.data.bag_types`) to
 prepared sections (:mod:`lat_sim.closed_loop.section`), whose closed-loop cost

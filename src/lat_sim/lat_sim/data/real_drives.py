@@ -1,6 +1,6 @@
-"""Real recorded drives (``../shared/data/real/``) as odometry tracks in a local ENU frame.
+"""Real recorded drives (``data/real/`` of the workspace) as odometry tracks in a local ENU frame.
 
-Two real recordings, neither with lane estimates (DESIGN section 3), become
+Two real recordings, neither with lane estimates (design section 3), become
 :class:`~lat_sim.data.bag_types.OdometryTrack` rows in frame ``odom``: a local east-north-up frame
 whose origin is the drive's first position (x east, y north, yaw counter-clockwise from
 east, as REP 103 has it; the up coordinate is dropped):

@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # the node is built by the caller (rclpy is imported late)
 GOLDEN_BAGS = ("synthetic_highway", "udacity_hmb1", "comma2k19_example1")
 GOLDEN_STEPS = 150
 # The goldens are plans of the planner node, so they are held to the contract
-# on plans (DESIGN section 5: the node's plan equals the core's to 1e-9):
+# on plans (design section 5: the node's plan equals the core's to 1e-9):
 # another LAPACK or OSQP build rounds the solves differently, and 1e-9 of the
 # arrays' scale is what any correct planner must still meet. Measured: bit-exact
 # on the machine that made them (the play is deterministic).

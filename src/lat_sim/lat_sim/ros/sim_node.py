@@ -1,4 +1,4 @@
-"""``lat_sim sim``: the lock-step simulation node (DESIGN sections 4 and 7).
+"""``lat_sim sim``: the lock-step simulation node (design sections 4 and 7).
 
 It publishes what a vehicle would (the topics of :mod:`lat_planner.ros.topics`),
 for each prepared section that carries its geometry

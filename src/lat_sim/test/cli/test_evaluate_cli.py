@@ -1,4 +1,4 @@
-"""``lat_sim evaluate`` (lat_sim.cli.evaluate): the JSON of DESIGN section 7,
+"""``lat_sim evaluate`` (lat_sim.cli.evaluate): the JSON of design section 7,
 equal to the library's evaluation; bad arguments and bad files in one line."""
 
 import json

@@ -1,6 +1,6 @@
 """Every lat_sim executable as installed (``<prefix>/lib/lat_sim/<name>``, where ``ros2 run``
 looks) on bad arguments and bad inputs: exactly one line on stderr, no traceback, a
-non-zero exit (DESIGN section 7); ``prepare`` interrupted while its bags load, and two
+non-zero exit (design section 7); ``prepare`` interrupted while its bags load, and two
 ``prepare`` runs into one output folder.
 
 ``make_bag`` and ``make_dataset`` interrupted leave nothing behind either. The runs go
@@ -10,6 +10,7 @@ two at a time (each spends most of a second importing).
 from __future__ import annotations
 
 import errno
+import glob
 import shutil
 import signal
 import subprocess
@@ -258,8 +259,9 @@ def test_prepare_interrupted_while_loading_and_a_second_prepare_meanwhile(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bags"]
 
 
-def _interrupted(args: list[str], wait_for: Path, timeout_s: float = 60.0) -> tuple[int, str]:
-    """Run an executable, Ctrl-C (SIGINT) it once ``wait_for`` exists, return (status, stderr)."""
+def _interrupted(args: list[str], wait_for: Path | str, timeout_s: float = 60.0) -> tuple[int, str]:
+    """Run an executable, Ctrl-C (SIGINT) it once ``wait_for`` exists (a path, or a glob
+    pattern: an output is written in a staging folder first), return (status, stderr)."""
     process = subprocess.Popen(
         args,
         stdout=subprocess.PIPE,
@@ -277,9 +279,15 @@ def _interrupted(args: list[str], wait_for: Path, timeout_s: float = 60.0) -> tu
     return process.returncode, err
 
 
-def _wait_for_path(path: Path, process: subprocess.Popen, timeout_s: float) -> None:
+def _wait_for_path(path: Path | str, process: subprocess.Popen, timeout_s: float) -> None:
     end = time.monotonic() + timeout_s
-    while not path.exists():
+
+    def there() -> bool:
+        if isinstance(path, Path):
+            return path.exists()
+        return bool(glob.glob(path))
+
+    while not there():
         assert process.poll() is None, process.communicate()
         assert time.monotonic() < end, f"{path} did not appear"
         time.sleep(0.005)
@@ -290,7 +298,7 @@ def test_make_bag_interrupted_while_writing_leaves_no_partial_bag(tmp_path: Path
     line, and the folder gone (a partial bag would read as a shorter drive)."""
     bag = tmp_path / "bag"
     args = [str(executable("make_bag")), "synthetic", "-o", str(bag), "--duration", "3000"]
-    status, err = _interrupted(args, bag)
+    status, err = _interrupted(args, f"{tmp_path}/.bag.staging-*/bag/*")
     assert status == 130, err
     assert err == f"lat_sim make_bag: error: interrupted; {bag} was not written\n"
     assert list(tmp_path.iterdir()) == []
@@ -301,7 +309,7 @@ def test_make_dataset_interrupted_keeps_nothing(tmp_path: Path) -> None:
     dataset is made whole or not at all, and a second run is not refused for a partial one)."""
     out = tmp_path / "dataset"
     args = [str(executable("make_dataset")), "-o", str(out), "--duration", "400"]
-    status, err = _interrupted(args, out / "bags" / "drive_000")
+    status, err = _interrupted(args, f"{tmp_path}/.dataset.staging-*/dataset/bags/drive_000")
     assert status == 130, err
     assert err == f"lat_sim make_dataset: error: interrupted; nothing kept in {out}\n"
     assert not (out / "bags").exists() and not (out / "prepared").exists()

@@ -102,7 +102,7 @@ def test_an_interrupted_bag_leaves_the_old_one_and_a_killed_ones_leftovers_go(
     real = make_bag_cli.write_raw_bag
 
     def half_then_ctrl_c(path: Path, *args: object, **kwargs: object) -> Path:
-        real(path, *args, **kwargs)  # type: ignore[arg-type]
+        real(path, *args, **kwargs)  # type: ignore[arg-type]  # a test double passed where the real type is declared
         with open(next(path.glob("*.mcap")), "r+b") as stream:
             stream.truncate(1000)  # what a kill leaves
         raise KeyboardInterrupt

@@ -74,7 +74,7 @@ def test_ctrl_c_keeps_nothing_names_make_dataset_and_a_killed_runs_leftovers_go(
     written: list[Path] = []
 
     def bag_then_ctrl_c(path: Path, drive: object) -> Path:
-        written.append(real_bag(path, drive))  # type: ignore[arg-type]
+        written.append(real_bag(path, drive))  # type: ignore[arg-type]  # a test double passed where the real type is declared
         if at == "bags":
             raise KeyboardInterrupt
         return written[-1]

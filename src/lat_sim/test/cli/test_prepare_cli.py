@@ -137,7 +137,7 @@ def test_skip_bad_writes_the_rest_and_lists_the_skipped_with_reasons(
 def test_a_full_disk_is_one_line_before_any_bag(
     bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture, full_disk: object
 ) -> None:
-    full_disk.fill(tmp_path)  # type: ignore[attr-defined]
+    full_disk.fill(tmp_path)  # type: ignore[attr-defined]  # the full_disk fixture is typed object
     with pytest.raises(SystemExit) as info:
         prepare_cli.main([str(bags[0]), "-o", str(tmp_path / "p"), "--split"])
     err = capsys.readouterr().err
@@ -153,8 +153,8 @@ def test_a_disk_full_while_writing_names_the_output_and_is_never_a_skipped_bag(
     real = prepare_cli.save_section
 
     def fill_then_save(section: object, path: Path) -> Path:
-        full_disk.fill(tmp_path)  # type: ignore[attr-defined]
-        return real(section, path)  # type: ignore[arg-type]
+        full_disk.fill(tmp_path)  # type: ignore[attr-defined]  # the full_disk fixture is typed object
+        return real(section, path)  # type: ignore[arg-type]  # a test double passed where the real type is declared
 
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(prepare_cli, "save_section", fill_then_save)

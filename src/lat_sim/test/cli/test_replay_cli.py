@@ -1,5 +1,5 @@
 """``lat_sim replay`` (the installed executable) through the running planner:
-the JSON of ``lat_sim evaluate`` with the offline cost (DESIGN section 5,
+the JSON of ``lat_sim evaluate`` with the offline cost (design section 5,
 "ROS == offline", 1e-3 relative in J), a recorded bag; one line without a planner."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[4]
 COMMA_BAG = ROOT / "bags" / "comma2k19_example1"
 SET_A = "14.9,3.38e4,1.61e6,2.34e5,8.46e3"
 DCFP = DesiredCostFunctionParameters.from_sequence([float(x) for x in SET_A.split(",")])
-ROS_EQUALS_OFFLINE_RTOL = 1e-3  # DESIGN section 5: ROS == offline, relative in J
+ROS_EQUALS_OFFLINE_RTOL = 1e-3  # design section 5: ROS == offline, relative in J
 
 
 def replay_executable() -> Path:
@@ -117,7 +117,7 @@ def test_sections_one_planner_cannot_run_are_refused_before_ros_starts(
 
     a, b = random_sections(2, 2, duration_s=(6.0, 7.0))
     save_section(a, tmp_path / f"{a.name}.npz")
-    save_section(change(b), tmp_path / f"{b.name}.npz")  # type: ignore[operator]
+    save_section(change(b), tmp_path / f"{b.name}.npz")  # type: ignore[operator]  # the wrapped callable is typed object in the test
     with pytest.raises(SystemExit) as info:
         replay.main([str(tmp_path), "--dcfp", SET_A])
     err = capsys.readouterr().err

@@ -75,7 +75,7 @@ def test_a_full_disk_keeps_the_old_output(
     def full_on_the_second(section: object, path: Path) -> Path:
         if written:
             raise OSError(28, "No space left on device")
-        written.append(real(section, path))  # type: ignore[arg-type]
+        written.append(real(section, path))  # type: ignore[arg-type]  # a test double passed where the real type is declared
         return written[-1]
 
     monkeypatch.setattr(synthesize, "save_section", full_on_the_second)

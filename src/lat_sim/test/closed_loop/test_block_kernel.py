@@ -1,5 +1,5 @@
 """The vectorised block kernel equals the scalar pair kernel (its reference form) to
-1e-12 relative in J, and the OSQP reference evaluator to 1e-6 (DESIGN section 5),
+1e-12 relative in J, and the OSQP reference evaluator to 1e-6 (design section 5),
 over the tuner's whole box: blocks that mix lanes with and without active bounds,
 populations that do not fill the last block, and lanes whose closed loop diverges."""
 

@@ -1,4 +1,4 @@
-"""The closed-loop cost J of a section (DESIGN section 2, paper eq. 11):
+"""The closed-loop cost J of a section (design section 2, paper eq. 11):
 J = sum_{k=0..M-1} ||x_k - x_des_k||^2_Q + sum_{k=0..M-2} R u*_k^2."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """What an evaluator returns (lat_sim.closed_loop.evaluation): J per section,
-the sum, the JSON of ``lat_sim evaluate --json`` (DESIGN section 7), and a
+the sum, the JSON of ``lat_sim evaluate --json`` (design section 7), and a
 non-finite J as an error naming the section."""
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ def test_evaluate_dispatches_by_name(sections: list[PreparedSection]) -> None:
     reference = evaluate(sections, cfp, SET_A)
     assert reference.sections == evaluate_reference(sections, cfp, SET_A).sections
     fast = evaluate(sections, cfp, SET_A, evaluator="fast")
-    # Fast == reference (DESIGN section 5): 1e-6 relative in J.
+    # Fast == reference (design section 5): 1e-6 relative in J.
     assert fast.total_cost == pytest.approx(reference.total_cost, rel=1e-6)
     with pytest.raises(
         ValueError, match="unknown evaluator 'exact'; choose one of reference, fast"

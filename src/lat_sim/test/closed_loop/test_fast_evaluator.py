@@ -1,6 +1,6 @@
 """The fast evaluator (Riccati + exact active set, numba) equals the reference
 evaluator (OSQP + active-set polish at every step) to 1e-6 relative in J
-(DESIGN section 5), with and without active input bounds."""
+(design section 5), with and without active input bounds."""
 
 import numpy as np
 import pytest

@@ -32,7 +32,7 @@ def candidates(rng: np.random.Generator, count: int) -> list[CostFunctionParamet
     ]  # fmt: skip
 
 
-def report_figures(sections, cfp, settle_s: float) -> dict[str, float]:  # type: ignore[no-untyped-def]
+def report_figures(sections, cfp, settle_s: float) -> dict[str, float]:  # type: ignore[no-untyped-def]  # a test helper over untyped report structures
     """What the report computes: the structured closed loops' pooled driving dynamics."""
     drives = [
         settled(section_dynamics(s, simulate_section(s, cfp, planner=make_step_planner("riccati"))),

@@ -1,6 +1,6 @@
 """Goldens of the sample bags (lat_sim.regression.goldens): the replay of each
 bag through the installed planner reproduces its stored trajectories to the
-contract on plans (DESIGN section 5, 1e-9); the comparison itself."""
+contract on plans (design section 5, 1e-9); the comparison itself."""
 
 from __future__ import annotations
 

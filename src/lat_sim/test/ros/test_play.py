@@ -1,7 +1,7 @@
 """``lat_sim play`` as a library (lat_sim.ros.play.PlayNode) against the installed
 planner in a namespace: a raw bag's own odometry and lane models, open loop,
 get a plan at (nearly) every Ts step, of the planner's horizon, finite but for the
-last point's input; two plays are identical (DESIGN section 5, determinism); the
+last point's input; two plays are identical (design section 5, determinism); the
 longitudinal plan from the recorded speeds, by hand."""
 
 from __future__ import annotations
@@ -112,7 +112,7 @@ def test_a_planner_with_horizon_20_answers_a_play_for_20(players: dict) -> None:
 
 @pytest.mark.slow
 def test_two_plays_are_identical(players: dict) -> None:
-    # DESIGN section 5, determinism. The second play starts before the first one's last
+    # design section 5, determinism. The second play starts before the first one's last
     # plan, so the planner's previous plan cannot reach into it (kappa_dot from none).
     first = players[NAMESPACE].play(COMMA_BAG, 30, TS, max_steps=DETERMINISM_STEPS)
     second = players[NAMESPACE].play(COMMA_BAG, 30, TS, max_steps=DETERMINISM_STEPS)

@@ -1,5 +1,5 @@
 """The lock-step sim node against the installed planner (on loopback): the same
-cost as the offline evaluator (DESIGN section 5, "ROS == offline", 1e-3 relative
+cost as the offline evaluator (design section 5, "ROS == offline", 1e-3 relative
 in J), identical replays, a killed planner named by its step; and the node's
 small helpers (parameters the data needs, centreline, recorder)."""
 
@@ -18,7 +18,7 @@ pytestmark = pytest.mark.ros
 
 SET_A = DesiredCostFunctionParameters(14.9, 3.38e4, 1.61e6, 2.34e5, 8.46e3)
 STEPS = 120  # rows per replay in the determinism and kill tests
-ROS_EQUALS_OFFLINE_RTOL = 1e-3  # DESIGN section 5: ROS == offline, relative in J
+ROS_EQUALS_OFFLINE_RTOL = 1e-3  # design section 5: ROS == offline, relative in J
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +74,7 @@ def test_the_vehicle_is_placed_off_the_centreline_by_d(sim_node, comma_section) 
 
 
 def test_two_replays_are_identical(sim: object, comma_section: PreparedSection) -> None:
-    # Determinism (DESIGN section 5): same data and parameters, identical results.
+    # Determinism (design section 5): same data and parameters, identical results.
     first = sim.run_section(comma_section, max_steps=STEPS, first_retry_s=0.5)
     second = sim.run_section(comma_section, max_steps=STEPS, first_retry_s=0.5)
     assert first.trajectories.shape == (STEPS - 1, comma_section.horizon_steps + 1, 3)

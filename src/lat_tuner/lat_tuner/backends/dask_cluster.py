@@ -47,15 +47,15 @@ def _build_shard(sections: list[PreparedSection], threads: int) -> FastEvaluator
 def _shard_costs(
     evaluator: object, rows: NDArray[np.float64], dcfp: tuple[float, ...], settle_s: float
 ) -> NDArray:
-    return evaluator.evaluate_population(rows, dcfp, settle_s=settle_s)  # type: ignore[attr-defined]
+    return evaluator.evaluate_population(rows, dcfp, settle_s=settle_s)  # type: ignore[attr-defined]  # the shard's evaluator is a FastEvaluator on the worker, typed object here
 
 
 def _shard_ride(
     evaluator: object, rows: NDArray[np.float64], dcfp: tuple[float, ...], settle_s: float
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """J, ride sums, counted rows and sample times of a shard's sections (pooled later)."""
-    run = evaluator.evaluate_population_ride(rows, dcfp, settle_s=settle_s)  # type: ignore[attr-defined]
-    return run.costs, run.ride, run.rows, evaluator.ts  # type: ignore[attr-defined]
+    run = evaluator.evaluate_population_ride(rows, dcfp, settle_s=settle_s)  # type: ignore[attr-defined]  # the shard's evaluator is a FastEvaluator on the worker, typed object here
+    return run.costs, run.ride, run.rows, evaluator.ts  # type: ignore[attr-defined]  # the shard's evaluator is a FastEvaluator on the worker, typed object here
 
 
 class DaskBackend:

@@ -20,7 +20,7 @@ Calls = dict[str, list[dict[str, object]]]
 
 
 def test_in_process_equals_the_reference_evaluator_to_1e_6(small_data: tuple) -> None:
-    """DESIGN section 5: fast == reference (OSQP at every step) to 1e-6 relative."""
+    """design section 5: fast == reference (OSQP at every step) to 1e-6 relative."""
     train, _ = small_data
     dcfp = paper_dcfp("B")
     rows = cfp_rows(np.array([[1.0, 0.5, 2.0, 1.0, 1.0], [-1.0, 3.0, 0.0, 4.0, 0.8]]))

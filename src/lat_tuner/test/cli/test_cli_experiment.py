@@ -303,7 +303,7 @@ def test_an_out_that_cannot_be_written_is_refused_before_tuning(
     code, err = _one_line_exit(capsys, _args(prepared, Path("/proc/x")))
     assert code == 2 and "cannot write to /proc/x" in err
     (tmp_path / "full").mkdir()
-    full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]
+    full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]  # the full_disk fixture is typed object
     code, err = _one_line_exit(capsys, _args(prepared, tmp_path / "full" / "o"))
     assert code == 2 and "No space left on device" in err
     assert not spies["load_tuning_data"].calls and not spies["run_experiment"].calls
@@ -375,8 +375,8 @@ def test_a_full_disk_at_the_end_keeps_the_old_outputs_and_resume_writes_them(
     real = experiment_cli.repeats_summary
 
     def full_then(*args: object, **kwargs: object) -> object:
-        full_disk.fill(out)  # type: ignore[attr-defined]
-        return real(*args, **kwargs)  # type: ignore[operator]
+        full_disk.fill(out)  # type: ignore[attr-defined]  # the full_disk fixture is typed object
+        return real(*args, **kwargs)  # type: ignore[operator]  # the wrapped callable is typed object in the test
 
     monkeypatch.setattr(experiment_cli, "repeats_summary", full_then)
     capsys.readouterr()
@@ -386,7 +386,7 @@ def test_a_full_disk_at_the_end_keeps_the_old_outputs_and_resume_writes_them(
     assert code == 1 and "experiment.md: No space left on device" in err and "--resume" in err
     assert {name: (out / name).read_bytes() for name in old} == old
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
-    full_disk.free()  # type: ignore[attr-defined]
+    full_disk.free()  # type: ignore[attr-defined]  # the full_disk fixture is typed object
     monkeypatch.setattr(experiment_cli, "repeats_summary", real)
     assert experiment_cli.main(_args(prepared, out, resume="")) == 0
 

@@ -657,9 +657,9 @@ def with_geometry(tmp_path: Path, comma_section: object) -> Path:
     """Four pieces of the comma sample bag's first section (geometry kept), as a
     prepared folder: three to train on, one to test."""
     section = comma_section
-    rows = section.steps // 4  # type: ignore[attr-defined]
+    rows = section.steps // 4  # type: ignore[attr-defined]  # a value typed object in the test
     for i in range(4):
-        piece = section.rows(i * rows, (i + 1) * rows).renamed(f"comma_{i}")  # type: ignore[attr-defined]
+        piece = section.rows(i * rows, (i + 1) * rows).renamed(f"comma_{i}")  # type: ignore[attr-defined]  # a value typed object in the test
         save_section(piece, tmp_path / "geo" / ("test" if i == 3 else "train") / f"comma_{i}.npz")
     return tmp_path / "geo"
 
@@ -804,7 +804,7 @@ def test_out_that_is_a_file_or_not_writable_is_refused_before_tuning(
     locked.chmod(0o500)
     try:
         if os.access(locked, os.W_OK):  # root ignores modes: the kernel's refusal injected
-            full_disk.fill(locked, errno.EACCES)  # type: ignore[attr-defined]
+            full_disk.fill(locked, errno.EACCES)  # type: ignore[attr-defined]  # the full_disk fixture is typed object
         code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, locked / "out")))
     finally:
         locked.chmod(0o700)
@@ -817,7 +817,7 @@ def test_out_that_is_a_file_or_not_writable_is_refused_before_tuning(
 def test_a_full_disk_is_one_line_before_tuning(
     prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, full_disk: object
 ) -> None:
-    full_disk.fill(tmp_path)  # type: ignore[attr-defined]
+    full_disk.fill(tmp_path)  # type: ignore[attr-defined]  # the full_disk fixture is typed object
     out = tmp_path / "t"
     code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, out)))
     assert code == 2 and f"--out: cannot write to {out}: No space left on device" in err
@@ -839,8 +839,8 @@ def test_a_disk_full_at_the_report_keeps_the_old_one_and_resume_writes_it(
     real = tune_cli.write_outputs
 
     def full_then_write(*args: object, **kwargs: object) -> object:
-        full_disk.fill(out)  # type: ignore[attr-defined]
-        return real(*args, **kwargs)  # type: ignore[operator]
+        full_disk.fill(out)  # type: ignore[attr-defined]  # the full_disk fixture is typed object
+        return real(*args, **kwargs)  # type: ignore[operator]  # the wrapped callable is typed object in the test
 
     monkeypatch.setattr(tune_cli, "write_outputs", full_then_write)
     capsys.readouterr()
@@ -850,7 +850,7 @@ def test_a_disk_full_at_the_report_keeps_the_old_one_and_resume_writes_it(
     assert {k: v for k, v in now.items() if k != "checkpoint.npz"} == {
         k: v for k, v in old.items() if k != "checkpoint.npz"
     }  # the old report, byte for byte, and nothing half-written beside it
-    full_disk.free()  # type: ignore[attr-defined]
+    full_disk.free()  # type: ignore[attr-defined]  # the full_disk fixture is typed object
     monkeypatch.setattr(tune_cli, "write_outputs", real)
     assert tune_cli.main(_args(prepared, out, seed="4", resume="")) == 0
     assert _report(out)["seed"] == 4
@@ -871,10 +871,10 @@ def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_last_one_is_kept(
         seen = kwargs.pop("on_generation")
 
         def on_generation(record: object, best: object) -> None:
-            seen(record, best)  # type: ignore[operator]
-            full_disk.fill(out)  # type: ignore[attr-defined]
+            seen(record, best)  # type: ignore[operator]  # the wrapped callable is typed object in the test
+            full_disk.fill(out)  # type: ignore[attr-defined]  # the full_disk fixture is typed object
 
-        return real(*args, on_generation=on_generation, **kwargs)  # type: ignore[operator]
+        return real(*args, on_generation=on_generation, **kwargs)  # type: ignore[operator]  # the wrapped callable is typed object in the test
 
     monkeypatch.setattr(tune_cli, "tune", fill_after_first)
     code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, out, maxiter="3")))
