@@ -83,9 +83,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.lane_rate <= 0.0:
         fail(PROG, f"--lane-rate must be > 0, got {args.lane_rate}", 2)
     output = args.output
-    existed = output.exists()
+    existed = False
     try:
-        probe_output(output)
+        probe_output(output)  # a name too long, no permission, ...: one line
+        existed = output.exists()
         with folder_lock(output, PROG):
             check_replaceable(output, args.overwrite, _is_bag_file, "a bag")
             drive = _drive(args, duration)
