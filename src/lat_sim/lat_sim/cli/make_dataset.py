@@ -10,13 +10,22 @@ drives are on rural roads at 40-70 km/h (curves down to the design radius of
 their speed, about 70-210 m), the others at 40-100 km/h. Prints the dataset
 statistics and the preparation time.
 
+``--heading-std`` and ``--curvature-std`` replace the lane estimate's heading and
+curvature error levels (1 sigma, normal view; default the calibrated 6.6e-3 rad and
+5.5e-5 1/m of :class:`~lat_sim.data.perception.PerceptionErrorModel`) for studies
+of how the result depends on them; everything else, the seeds of the error
+processes included, stays as it is, so datasets of one seed differ only in those
+amplitudes (the errors scale, the roads and drives are the same).
+
 Example::
 
     make_dataset -o .cache/dataset --seed 2025
+    make_dataset -o out/dataset_curvature_x4 --seed 2026 --curvature-std 2.2e-4
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import time
@@ -77,13 +86,17 @@ def dataset_drives(
 
 
 def _make(
-    seed: int, duration_s: float, bags_dir: Path, prepared_dir: Path
+    seed: int,
+    duration_s: float,
+    perception: PerceptionErrorModel,
+    bags_dir: Path,
+    prepared_dir: Path,
 ) -> tuple[int, list[Path], float, float]:
     """Write the drives as bags and prepare them: (prepare's status, bags, seconds each)."""
     bags: list[Path] = []
     start = time.perf_counter()
     try:
-        for drive in dataset_drives(seed, duration_s):
+        for drive in dataset_drives(seed, duration_s, perception):
             bags.append(write_raw_bag(bags_dir / f"drive_{len(bags):03d}", drive))
     except SimError as err:
         shutil.rmtree(bags_dir, ignore_errors=True)
@@ -111,9 +124,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="S",
         help="total section duration to reach (default 927 s, as the paper)",
     )
+    parser.add_argument(
+        "--heading-std",
+        type=finite_float,
+        default=DEFAULT_PERCEPTION.heading_std_rad,
+        metavar="RAD",
+        help="lane estimate's heading error, 1 sigma in normal view "
+        f"(default {DEFAULT_PERCEPTION.heading_std_rad:g} rad, the calibrated level)",
+    )
+    parser.add_argument(
+        "--curvature-std",
+        type=finite_float,
+        default=DEFAULT_PERCEPTION.curvature_std_1pm,
+        metavar="1/M",
+        help="lane estimate's curvature error, 1 sigma in normal view "
+        f"(default {DEFAULT_PERCEPTION.curvature_std_1pm:g} 1/m, the calibrated level)",
+    )
     args = parser.parse_args(argv)
     if not args.duration > 0.0:
         parser.error(f"--duration must be > 0 s, got {args.duration}")
+    for option, value in (
+        ("--heading-std", args.heading_std),
+        ("--curvature-std", args.curvature_std),
+    ):
+        if value < 0.0:
+            parser.error(f"{option} must be >= 0, got {value}")
+    perception = dataclasses.replace(
+        DEFAULT_PERCEPTION, heading_std_rad=args.heading_std, curvature_std_1pm=args.curvature_std
+    )
     bags_dir, prepared_dir = args.output / "bags", args.output / "prepared"
     try:
         if bags_dir.exists() or prepared_dir.exists():
@@ -121,7 +159,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as err:
         fail(PROG, f"cannot use {args.output}: {err.strerror or err}")
     try:
-        status, bags, made, prepared = _make(args.seed, args.duration, bags_dir, prepared_dir)
+        status, bags, made, prepared = _make(
+            args.seed, args.duration, perception, bags_dir, prepared_dir
+        )
     except KeyboardInterrupt:
         # A dataset is made whole or not at all: the bags of an interrupted run go.
         shutil.rmtree(bags_dir, ignore_errors=True)
@@ -142,6 +182,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "curvature_1pm": [float(kappa.min()), float(kappa.max())],
         "bag_generation_s": made,
         "preparation_s": prepared,
+        "lane_error": {
+            "heading_std_rad": perception.heading_std_rad,
+            "curvature_std_1pm": perception.curvature_std_1pm,
+        },
     }
     (args.output / "dataset.json").write_text(json.dumps(stats, indent=2) + "\n")
     print(

@@ -102,6 +102,8 @@ CASES = [
     ("make_dataset", ["-o", "{o}", "--duration", "0"]),
     ("make_dataset", ["-o", "{o}", "--duration", "nan"]),
     ("make_dataset", ["-o", "{tmp}/" + LONG]),
+    ("make_dataset", ["-o", "{o}", "--heading-std", "-0.001"]),
+    ("make_dataset", ["-o", "{o}", "--curvature-std", "nan"]),
     # replay and play (the ROS executables): bad numbers and inputs, before any DDS starts
     ("replay", ["{missing}", *GOOD_DCFP]),
     ("replay", ["{garbage_npz}", *GOOD_DCFP]),
