@@ -45,6 +45,7 @@ from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
+from lat_sim.data.extrapolation import extrapolation_summary
 from lat_sim.data.split import duration_s
 from lat_sim.output_files import atomic_write, atomic_write_text
 
@@ -151,7 +152,14 @@ def warning_facts(
 ) -> WarningFacts:
     """The facts of :func:`lat_tuner.report_warnings.report_warnings` that a report has:
     the split, the closed loops' stage costs where they were run, and each section's
-    share of horizon points beyond the lane estimate's view where it is known."""
+    share of horizon points beyond the lane estimate's view where it is known (by
+    default from the sections' ``horizon_outside_m``, :mod:`lat_sim.data.extrapolation`;
+    sections without it are left out)."""
+    if extrapolation is None:
+        known = extrapolation_summary([*data.train, *data.test]).sections
+        extrapolation = [
+            SectionExtrapolation(s.name, s.beyond_view_share, s.horizon_points) for s in known
+        ] or None
     train_s = sum(duration_s(s) for s in data.train)
     test_s = sum(duration_s(s) for s in data.test)
     share = test_s / (train_s + test_s) if train_s + test_s > 0 else 0.0

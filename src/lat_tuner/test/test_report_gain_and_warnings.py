@@ -186,3 +186,26 @@ def test_on_the_sample_bags_only_small_split_fires(tmp_path: Path) -> None:
     assert [w["kind"] for w in report["warnings"]] == ["small_split"]
     assert "1 section (fewer than 3)" in report["warnings"][0]["message"]
     assert report["test_change"]["sections"] == 1 and report["test_change"]["ci95"] is None
+
+
+def test_the_sections_own_extrapolation_reaches_the_warnings(tuned: tuple) -> None:
+    """Sections prepared with their horizon_outside_m: the report reads it itself; more
+    than 10 % of the horizon points beyond the view fires extrapolated, less does not."""
+    import dataclasses
+
+    import numpy as np
+
+    _, data = tuned
+
+    def beyond(share: float) -> list:
+        out = []
+        for s in [*data.train, *data.test]:
+            outside = np.zeros((s.steps, s.horizon_steps + 1))
+            outside[:, : round(share * (s.horizon_steps + 1))] = 5.0  # metres beyond the view
+            out.append(dataclasses.replace(s, horizon_outside_m=outside))
+        return out
+
+    for share, kinds in ((0.3, ["extrapolated"]), (0.05, [])):
+        sections = beyond(share)
+        moved = data._replace(train=sections[: len(data.train)], test=sections[len(data.train) :])
+        assert [w.kind for w in report_warnings(warning_facts(moved))] == kinds
