@@ -31,27 +31,31 @@ def _jitted_sources() -> set[str]:
     }
 
 
-def _direct_jitted_imports(name: str, jitted: set[str]) -> set[str]:
-    """The jitted files that ``name`` imports from (``from lat_x.y import ...``)."""
+def _direct_imports(name: str) -> set[str]:
+    """The workspace files that ``name`` imports from (``from lat_x.y import ...``)."""
     text = (ROOT / name).read_text()
     modules = set(re.findall(r"^from (lat_\w+(?:\.\w+)*) import", text, re.M))
     sources = {f"src/{m.split('.')[0]}/{m.replace('.', '/')}.py" for m in modules}
-    return sources & jitted
+    return {s for s in sources if (ROOT / s).is_file()}
 
 
 def callees_from_imports() -> dict[str, list[str]]:
-    """Kernel file -> the jitted files it compiles in, followed through their imports
-    (derived from the sources, so a new kernel or a new import is covered at once)."""
+    """Kernel file -> the files it compiles in: the jitted files it imports, followed
+    through their own imports, and every workspace file any of them imports a name from
+    (numba freezes imported globals, such as the CFP column indices of
+    lat_planner.weights, into the compiled code). Derived from the sources, so a new
+    kernel or a new import is covered at once."""
     jitted = _jitted_sources()
     callees: dict[str, list[str]] = {}
     for name in sorted(jitted):
         seen: set[str] = set()
-        todo = sorted(_direct_jitted_imports(name, jitted))
+        todo = sorted(_direct_imports(name))
         while todo:
             callee = todo.pop()
             if callee not in seen and callee != name:
                 seen.add(callee)
-                todo.extend(sorted(_direct_jitted_imports(callee, jitted)))
+                if callee in jitted:
+                    todo.extend(sorted(_direct_imports(callee)))
         if seen:
             callees[name] = sorted(seen)
     return callees
@@ -84,8 +88,8 @@ def test_the_derived_callees_hold_the_known_kernels() -> None:
     planner = "src/lat_planner/lat_planner"
     assert f"{planner}/structured_qp.py" in CALLEES[f"{closed_loop}/block_kernel.py"]
     assert f"{closed_loop}/pair_kernel.py" in CALLEES[f"{closed_loop}/block_kernel.py"]
-    assert CALLEES[f"{closed_loop}/pair_kernel.py"] == [
-        f"{planner}/structured_qp.py",
-        f"{planner}/vehicle_model.py",
-    ]
+    assert f"{planner}/structured_qp.py" in CALLEES[f"{closed_loop}/pair_kernel.py"]
+    assert f"{planner}/vehicle_model.py" in CALLEES[f"{closed_loop}/pair_kernel.py"]
     assert CALLEES[f"{planner}/structured_qp.py"] == [f"{planner}/vehicle_model.py"]
+    # An imported global (the CFP columns) is compiled in as well.
+    assert f"{planner}/weights.py" in CALLEES[f"{closed_loop}/structured_qp_block.py"]

@@ -109,6 +109,12 @@ class CostFunctionParameters:
 
 
 STATE_WEIGHT_NAMES = WEIGHT_NAMES[:4]
+#: The columns of a CFP row (``CostFunctionParameters.as_tuple()``), as the compiled
+#: kernels, the fast evaluator and the search's ``cfp_rows`` lay a population out:
+#: the five weights of eq. 5 and the decay beta of eq. 6, named once here.
+CFP_COLUMNS = (*WEIGHT_NAMES, "decay")
+CFP_WIDTH = len(CFP_COLUMNS)
+(W_D, W_THETA, W_KAPPA, W_KAPPA_DOT, W_KAPPA_DDOT, DECAY) = range(CFP_WIDTH)
 
 
 @dataclass(frozen=True)

@@ -133,3 +133,25 @@ def test_a_constant_schedule_is_the_constant_cfp_at_every_speed() -> None:
 def test_a_bad_schedule_is_refused_naming_the_field(changes: dict, match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         scheduled(**changes)
+
+
+def test_the_cfp_columns_are_the_order_of_a_cfp_row() -> None:
+    """The kernels, the fast evaluator and the search's rows index a CFP row by the
+    named columns of lat_planner.weights: they are the order of as_tuple()."""
+    from dataclasses import fields
+
+    from lat_planner.weights import (
+        CFP_COLUMNS,
+        CFP_WIDTH,
+        DECAY,
+        W_D,
+        W_KAPPA,
+        W_KAPPA_DDOT,
+        W_KAPPA_DOT,
+        W_THETA,
+    )
+
+    assert CFP_COLUMNS == tuple(f.name for f in fields(CostFunctionParameters))
+    assert (W_D, W_THETA, W_KAPPA, W_KAPPA_DOT, W_KAPPA_DDOT, DECAY) == tuple(range(CFP_WIDTH))
+    row = CostFunctionParameters(1.0, 2.0, 3.0, 4.0, 5.0, 0.5).as_tuple()
+    assert row[W_KAPPA_DDOT] == 5.0 and row[DECAY] == 0.5 and len(row) == CFP_WIDTH

@@ -56,6 +56,8 @@ from typing import Literal, NamedTuple, overload
 import numba
 import numpy as np
 from lat_planner.weights import (
+    CFP_WIDTH,
+    W_KAPPA_DDOT,
     CostFunctionParameters,
     DesiredCostFunctionParameters,
     SpeedScheduledCFP,
@@ -301,9 +303,9 @@ class FastEvaluator:
             k = len(speed_breakpoints)
             rows = np.array([s.as_tuple()[k:] for s in schedules])  # 4 K + 2
             log_weights = np.ascontiguousarray(np.log(rows[:, : 4 * k]).reshape(-1, 4, k))
-            # The pair kernel reads w_kappa_ddot and beta from columns 4 and 5.
-            constant = np.ones((len(schedules), 6))
-            constant[:, 4:] = rows[:, 4 * k :]
+            # The pair kernel reads w_kappa_ddot and beta from their columns.
+            constant = np.ones((len(schedules), CFP_WIDTH))
+            constant[:, W_KAPPA_DDOT:] = rows[:, 4 * k :]
             breakpoints = np.ascontiguousarray(schedules[0].speed_breakpoints, dtype=np.float64)
             costs, status, counts, ride = self._run_pairs(
                 constant, _dcfp_array(dcfp), first_rows, offset_limit_m is not None, limit,
@@ -349,7 +351,7 @@ class FastEvaluator:
         n_pop, n_sec = cfp_array.shape[0], len(self.names)
         n_blocks = -(-n_pop // BLOCK)
         # Padding lanes repeat the last candidate (valid numbers); their results are dropped.
-        padded = np.empty((n_blocks * BLOCK, 6))
+        padded = np.empty((n_blocks * BLOCK, CFP_WIDTH))
         padded[:n_pop] = cfp_array
         padded[n_pop:] = cfp_array[-1]
         # Work items: longest section first, then its blocks.
@@ -462,8 +464,8 @@ def _check_schedules(
 
 def _check_cfps(cfps: ArrayLike) -> NDArray[np.float64]:
     array = np.ascontiguousarray(np.asarray(cfps, dtype=np.float64))
-    if array.ndim != 2 or array.shape[1] != 6:
-        raise ValueError(f"cfps must have shape (P, 6), has {array.shape}")
+    if array.ndim != 2 or array.shape[1] != CFP_WIDTH:
+        raise ValueError(f"cfps must have shape (P, {CFP_WIDTH}), has {array.shape}")
     for row in array:
         CostFunctionParameters.from_sequence(row.tolist())  # raises ParameterError
     return array

@@ -41,7 +41,7 @@ rounds, then the dual method), exactly as the scalar kernel.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 92ce5e0e1de138be
+# numba cache key: 6185332f721570e3
 
 from __future__ import annotations
 
@@ -57,6 +57,15 @@ from lat_planner.structured_qp import (
     plan_bounded_from,
 )
 from lat_planner.vehicle_model import step_model
+from lat_planner.weights import (
+    CFP_WIDTH,
+    DECAY,
+    W_D,
+    W_KAPPA,
+    W_KAPPA_DDOT,
+    W_KAPPA_DOT,
+    W_THETA,
+)
 from numba import njit
 from numpy.typing import NDArray
 
@@ -67,7 +76,8 @@ SCALAR_LANES = 4
 # Rows of the lane buffer (each BLOCK lanes wide). Fixed rows first: the
 # candidates' weights and decay (eq. 5-6), the planning initial state
 # x_k^(k) (eq. 8), the Riccati value P (upper triangle) and s.
-W0, W1, W2, W3, R, BETA = 0, 1, 2, 3, 4, 5
+# The weight rows follow the CFP row's columns (lat_planner.weights.CFP_COLUMNS).
+W0, W1, W2, W3, R, BETA = W_D, W_THETA, W_KAPPA, W_KAPPA_DOT, W_KAPPA_DDOT, DECAY
 X0, X1, X2, X3 = 6, 7, 8, 9
 P00, P01, P02, P03, P11, P12, P13, P22, P23, P33 = 10, 11, 12, 13, 14, 15, 16, 17, 18, 19
 S0, S1, S2, S3 = 20, 21, 22, 23
@@ -136,7 +146,7 @@ def set_weights(buf, cfps):
     count = cfps.shape[0]
     for j in range(BLOCK):
         c = min(j, count - 1)
-        for q in range(6):
+        for q in range(CFP_WIDTH):
             buf[(W0 + q) * BLOCK + j] = cfps[c, q]
 
 

@@ -14,6 +14,10 @@ from typing import TypeVar
 import numpy as np
 from lat_planner.planner_parameters import PARAMETER_SPECS
 from lat_planner.weights import (
+    CFP_WIDTH,
+    DECAY,
+    W_D,
+    W_KAPPA_DDOT,
     WEIGHT_NAMES,
     CostFunctionParameters,
     DesiredCostFunctionParameters,
@@ -36,10 +40,10 @@ BOUNDS = (LOG10_WEIGHT_BOUNDS,) * 4 + (DECAY_BOUNDS,)
 def cfp_rows(variables: ArrayLike) -> NDArray[np.float64]:
     """(P, 5) search variables to (P, 6) CFP rows ``(w_d, .., w_kappa_ddot=1, beta)``."""
     x = np.atleast_2d(np.asarray(variables, dtype=np.float64))
-    rows = np.empty((x.shape[0], 6))
-    rows[:, :4] = 10.0 ** x[:, :4]
-    rows[:, 4] = 1.0
-    rows[:, 5] = x[:, 4]
+    rows = np.empty((x.shape[0], CFP_WIDTH))
+    rows[:, W_D : W_KAPPA_DDOT] = 10.0 ** x[:, :4]
+    rows[:, W_KAPPA_DDOT] = 1.0
+    rows[:, DECAY] = x[:, 4]
     return rows
 
 
