@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import yaml
 
 from lat_planner.errors import ParameterError
-from lat_planner.solvers import SOLVER_NAMES as SOLVERS  # the registry's names
+from lat_planner.solvers import SOLVER_NAMES
 from lat_planner.topic_table import CYCLE_MODES
 from lat_planner.weights import (
     STATE_WEIGHT_NAMES,
@@ -315,8 +315,8 @@ STARTUP_SPECS: dict[str, ParameterSpec] = {
 class StartupParameters:
     """The node's start-up settings (read once; a set to another value is refused).
 
-    ``qp_solver`` one of :data:`SOLVERS`; ``cycle_mode`` one of ``lockstep`` (default)
-    or ``timer`` (:class:`lat_planner.topic_table.CycleMode`); the numbers as
+    ``qp_solver`` one of :data:`lat_planner.solvers.SOLVER_NAMES`; ``cycle_mode`` one of
+    ``lockstep`` (default) or ``timer`` (:class:`lat_planner.topic_table.CycleMode`); the numbers as
     :data:`STARTUP_SPECS` says (seconds, a count)."""
 
     qp_solver: str = "osqp"
@@ -332,9 +332,9 @@ class StartupParameters:
     max_lane_points: int = 10000
 
     def __post_init__(self) -> None:
-        if self.qp_solver not in SOLVERS:
+        if self.qp_solver not in SOLVER_NAMES:
             raise ParameterError(
-                f"qp_solver must be one of {', '.join(SOLVERS)}, got {self.qp_solver!r}"
+                f"qp_solver must be one of {', '.join(SOLVER_NAMES)}, got {self.qp_solver!r}"
             )
         if self.cycle_mode not in CYCLE_MODES:
             raise ParameterError(

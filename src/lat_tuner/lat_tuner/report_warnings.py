@@ -27,12 +27,14 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from lat_sim.data.extrapolation import (
+    EXTRAPOLATED_SHARE,  # one threshold: prepare's and the report's
+)
 from numpy.typing import NDArray
 
 MIN_TEST_SECTIONS = 3
 SHARE_TOLERANCE = 0.05  # 5 points of the duration
 CONCENTRATED_ROW_SHARE = 0.05  # half of J in fewer than 5 % of the rows
-EXTRAPOLATED_SHARE = 0.10  # of the horizon points beyond the view
 
 
 class ReportWarning(NamedTuple):

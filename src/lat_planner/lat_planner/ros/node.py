@@ -73,7 +73,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import fields
-from typing import Any, NoReturn
+from typing import Any, NoReturn, Protocol, TypeVar
 
 import numpy as np
 import rclpy
@@ -273,6 +273,14 @@ class _Pending:
         self.accel: Any = None
         # (lane estimate, motion, vehicle_on_lane) read when odom came before the rest
         self.on_lane: Any = None
+
+
+class _HasStamp(Protocol):
+    @property
+    def stamp_ns(self) -> int: ...
+
+
+_Stamped = TypeVar("_Stamped", bound=_HasStamp)
 
 
 class _SkipError(PlannerError):
@@ -780,18 +788,29 @@ class PlannerNode(LifecycleNode):
                 now_ns, "bad_input", f"{stamp_text(now_ns)}: {err}; no plan", started
             )
 
+    def _required_fresh(
+        self, newest: _Stamped | None, topic: Topic, reason: str, now_ns: int, max_age_ns: int
+    ) -> _Stamped:
+        """A required input of the timer cycle: its newest message, or the skip reason
+        ``no_<reason>`` (none yet) or ``<reason>_stale`` (older than its max age)."""
+        name = self._topic_name(topic)
+        if newest is None:
+            raise _SkipError(f"no_{reason}", f"no {name} yet; no plan")
+        if now_ns - newest.stamp_ns > max_age_ns:
+            parameter = f"max_{reason}_age"
+            raise _SkipError(
+                f"{reason}_stale",
+                f"newest {name} is {(now_ns - newest.stamp_ns) / NS_PER_S:.3f} s old "
+                f"({parameter}); no plan",
+            )
+        return newest
+
     def _lane_now(self, now_ns: int) -> tuple[LaneEstimate, Any, str]:
         """The cycle's lane estimate, its points in ``odom`` and where they came from."""
-        lane: LaneEstimate | None = self._newest.get(LANE_MODEL.name)
+        lane: LaneEstimate = self._required_fresh(
+            self._newest.get(LANE_MODEL.name), LANE_MODEL, "lane", now_ns, self._max_lane_age_ns
+        )
         name = self._topic_name(LANE_MODEL)
-        if lane is None:
-            raise _SkipError("no_lane", f"no {name} yet; no plan")
-        if now_ns - lane.stamp_ns > self._max_lane_age_ns:
-            raise _SkipError(
-                "lane_stale",
-                f"newest {name} is {(now_ns - lane.stamp_ns) / NS_PER_S:.3f} s old "
-                "(max_lane_age); no plan",
-            )
         odom_frame, child_frame = self._odom_frames
         if lane.frame_id == odom_frame:
             return lane, lane.points_xy, LANE_IN_ODOM
@@ -820,16 +839,9 @@ class PlannerNode(LifecycleNode):
     def _plan_at(
         self, now_ns: int, parameters: PlannerParameters, cfp: PlannerWeights, started: float
     ) -> None:
-        odom = self._history.newest
-        odom_name = self._topic_name(ODOM)
-        if odom is None:
-            raise _SkipError("no_odom", f"no {odom_name} yet; no plan")
-        if now_ns - odom.stamp_ns > self._max_odom_age_ns:
-            raise _SkipError(
-                "odom_stale",
-                f"newest {odom_name} is {(now_ns - odom.stamp_ns) / NS_PER_S:.3f} s old "
-                "(max_odom_age); no plan",
-            )
+        odom = self._required_fresh(
+            self._history.newest, ODOM, "odom", now_ns, self._max_odom_age_ns
+        )
         lane, lane_points, lane_source = self._lane_now(now_ns)
         n, ts = parameters.horizon_steps, parameters.sample_time
         accel: Acceleration | None = self._fresh(ACCEL, now_ns, self._max_odom_age_ns)
