@@ -10,25 +10,15 @@ way out as one line on stderr (the project's errors exit 1, Ctrl-C exits 130, SI
 
 from __future__ import annotations
 
-import signal
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from lat_sim.cli.arguments import fail
+from lat_sim.cli.signals import TerminatedError, sigterm_raises, stop_status
 from lat_sim.errors import SimError
 from lat_sim.output_files import folder_lock, probe_output, staged_folder
-
-
-class TerminatedError(BaseException):
-    """SIGTERM arrived (a BaseException, like KeyboardInterrupt: no ``except Exception``
-    on the way out swallows it)."""
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise TerminatedError
 
 
 @contextmanager
@@ -42,29 +32,25 @@ def ros_session(
     from lat_sim.ros import sim_node
 
     context = None
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
-    try:
-        if record is not None:
-            probe_output(record)  # a full disk or no permission: said before the replay
-        context = sim_node.init_context(ros_argv)
-        node = make_node(context)
+    with sigterm_raises():
         try:
-            yield node
-            if node.recorder is not None and record is not None:
-                with folder_lock(record, prog), staged_folder(record, make=False) as staging:
-                    node.recorder.write(staging.path)
-                    staging.commit()
+            if record is not None:
+                probe_output(record)  # a full disk or no permission: said before the replay
+            context = sim_node.init_context(ros_argv)
+            node = make_node(context)
+            try:
+                yield node
+                if node.recorder is not None and record is not None:
+                    with folder_lock(record, prog), staged_folder(record, make=False) as staging:
+                        node.recorder.write(staging.path)
+                        staging.commit()
+            finally:
+                node.destroy_node()
+        except SimError as err:
+            fail(prog, str(err))
+        except (KeyboardInterrupt, TerminatedError) as stop:
+            word, status = stop_status(stop)
+            fail(prog, word, status)
         finally:
-            node.destroy_node()
-    except SimError as err:
-        fail(prog, str(err))
-    except KeyboardInterrupt:
-        fail(prog, "interrupted", 130)
-    except TerminatedError:
-        fail(prog, "terminated", 143)
-    finally:
-        if context is not None:
-            rclpy.try_shutdown(context=context)
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+            if context is not None:
+                rclpy.try_shutdown(context=context)

@@ -22,6 +22,7 @@ import numpy as np
 from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.cli.signals import TerminatedError, sigterm_raises, stop_status
 from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.errors import SimError
 from lat_sim.output_files import OutputFolderError, folder_lock
@@ -151,9 +152,10 @@ def speed_schedule(
             }
     except (TunerError, SimError) as err:
         fail(PROG, f"speed schedule failed (the single tuning's outputs are written): {err}")
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
         fail(
-            PROG, "interrupted in the speed schedule (the single tuning's outputs are written)", 130
+            PROG, f"{word} in the speed schedule (the single tuning's outputs are written)", status
         )
     block = {
         "speed_bands_kmh": [b * KMH_PER_MPS for b in breakpoints],
@@ -232,8 +234,9 @@ def validate(out: Path, report: dict[str, object], result: TuneResult, data: Tun
         validation = validate_over_ros(sections, tuned, result.dcfp)
     except (TunerError, SimError) as err:
         fail(PROG, f"validation through a planner node failed (outputs are written): {err}")
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted during the validation (outputs are written)", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, f"{word} during the validation (outputs are written)", status)
     add_ros_validation(out, report, validation.as_json())
     print(
         f"planner node {validation.node}: J = {validation.ros_cost:.6g}, offline "
@@ -302,10 +305,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     check_out_folder(parser, args.out)
     try:
         lock = folder_lock(args.out, PROG)  # one tuning per --out, held to the end
-        with lock:
+        with lock, sigterm_raises():  # SIGTERM stops it as Ctrl-C does (exit 143)
             return run(args, dcfp, settings, limits)
     except SimError as err:  # the lock: busy, or the folder cannot be written
         fail(PROG, str(err))
+    except (KeyboardInterrupt, TerminatedError) as stop:  # between the stages of run()
+        word, status = stop_status(stop)
+        fail(
+            PROG,
+            f"{word}; every file written is whole (each the old one or none), the last "
+            f"complete generation is in {args.out / FILE_NAME}: --resume continues",
+            status,
+        )
 
 
 def run(
@@ -348,8 +359,9 @@ def run(
         )
     except (TunerError, SimError) as err:
         fail(PROG, str(err))
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted while loading the data; nothing was written", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, f"{word} while loading the data; nothing was written", status)
     progress = None
     if not args.quiet:
         from tqdm import tqdm
@@ -380,14 +392,15 @@ def run(
             settle_s=args.settle,
             limits=limits,
         )
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, TerminatedError) as stop:
         if progress is not None:
             progress.close()
+        word, status = stop_status(stop)
         fail(
             PROG,
-            f"interrupted; the last complete generation is saved in {checkpoint}, "
+            f"{word}; the last complete generation is saved in {checkpoint}, "
             "continue with --resume",
-            130,
+            status,
         )
     except OutputFolderError as err:  # the checkpoint: the one before is intact
         fail(
@@ -403,6 +416,14 @@ def run(
         backend.close()
     try:
         report = write_outputs(args.out, result, data, plots=not args.no_plots)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(
+            PROG,
+            f"tuning done but {word} while writing the report; each report file is the old "
+            f"one or none, the tuning is kept in {checkpoint}: --resume writes the report",
+            status,
+        )
     except (SimError, OSError) as err:
         fail(
             PROG,

@@ -900,3 +900,47 @@ def test_a_salvaged_bag_is_warned_about_and_in_the_report(
     assert f"lat_tuner tune: warning: bag {bag} is truncated (salvaged): read " in err
     ((warning),) = _report(out)["warnings"]
     assert warning["kind"] == "salvaged_bag" and "lost" in warning["message"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "status", "word"), [("SIGTERM", 143, "terminated"), ("SIGINT", 130, "interrupted")]
+)
+def test_a_signal_during_the_search_is_one_line_and_keeps_the_checkpoint(
+    prepared: Path, tmp_path: Path, name: str, status: int, word: str
+) -> None:
+    """SIGTERM (exit 143) and SIGINT (130) while generations run: one line naming the
+    checkpoint, no traceback, within 2 s; the checkpoint is whole and --resume finishes."""
+    executable = _installed_tune()
+    out = tmp_path / "o"
+    command = [
+        str(executable),
+        *_args(prepared, out, dcfp="B", seed="7", maxiter="40", popsize="4"),
+        "--tol",
+        "0",
+    ]
+    process = subprocess.Popen(
+        command,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    checkpoint = out / "checkpoint.npz"
+    deadline = time.monotonic() + 120
+    while process.poll() is None and time.monotonic() < deadline:
+        if checkpoint.is_file() and read_checkpoint(checkpoint).generation >= 2:
+            break
+        time.sleep(0.005)
+    assert process.poll() is None, "the run ended before the signal"
+    process.send_signal(getattr(signal, name))
+    sent = time.monotonic()
+    _, err = process.communicate(timeout=30)
+    assert process.returncode == status, err
+    assert time.monotonic() - sent < 2.0
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"lat_tuner tune: error: {word}; the last complete generation is saved")
+    assert read_checkpoint(checkpoint).generation >= 2  # whole
+    resumed = subprocess.run([*command, "--resume"], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert _report(out)["optimizer"]["generations"] == 40
