@@ -19,7 +19,7 @@ setup(
     license="MIT",
     entry_points={
         "console_scripts": [
-            "planner = lat_planner.ros.node:main",
+            "planner = lat_planner.ros.entry_points:planner",
         ],
     },
 )

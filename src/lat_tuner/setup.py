@@ -18,10 +18,10 @@ setup(
     license="MIT",
     entry_points={
         "console_scripts": [
-            "tune = lat_tuner.cli.tune:main",
-            "experiment = lat_tuner.cli.experiment:main",
-            "neutral = lat_tuner.cli.neutral:main",
-            "bench = lat_tuner.bench.tuning:main",
+            "tune = lat_tuner.cli.entry_points:tune",
+            "experiment = lat_tuner.cli.entry_points:experiment",
+            "neutral = lat_tuner.cli.entry_points:neutral",
+            "bench = lat_tuner.cli.entry_points:bench",
         ],
     },
 )

@@ -12,6 +12,8 @@ import json
 import sys
 from collections.abc import Sequence
 
+from lat_planner.process_signals import TerminatedError, stop_status
+
 from lat_sim.cli.arguments import OneLineArgumentParser, cfp_argument, dcfp_argument, fail
 from lat_sim.closed_loop.evaluation import Evaluation
 from lat_sim.closed_loop.evaluators import EVALUATORS, evaluate
@@ -75,8 +77,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = evaluate(sections, args.cfp, args.dcfp, args.evaluator)
     except SimError as err:
         fail(PROG, str(err))
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, word, status)
     if args.json:
         print(json.dumps(result.as_json()))
     else:

@@ -24,6 +24,8 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+from lat_planner.process_signals import TerminatedError, stop_status
+
 from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
 from lat_sim.data.bag_types import RawDrive
 from lat_sim.data.bag_writer import write_raw_bag
@@ -100,8 +102,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 staging.commit()
     except SimError as err:
         fail(PROG, str(err))
-    except KeyboardInterrupt:
-        fail(PROG, f"interrupted; {output} {'is as it was' if existed else 'was not written'}", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, f"{word}; {output} {'is as it was' if existed else 'was not written'}", status)
     print(output)
     return 0
 

@@ -38,6 +38,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from lat_planner.process_signals import TerminatedError, stop_status
 
 from lat_sim.cli import prepare as prepare_cli
 from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
@@ -202,8 +203,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         fail(PROG, f"{err}; nothing kept in {output}")
     except OSError as err:
         fail(PROG, f"cannot write to {output}: {err.strerror or err}; nothing kept")
-    except KeyboardInterrupt:
-        fail(PROG, f"interrupted; nothing kept in {output}", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, f"{word}; nothing kept in {output}", status)
     low, high = stats["section_duration_s"]
     print(
         f"{stats['drives']} drives, {stats['sections']} sections, "

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from lat_planner.planner_parameters import PARAMETER_SPECS
+from lat_planner.process_signals import TerminatedError, stop_status
 from lat_planner.topic_table import LANE_MODEL, ODOM
 
 from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
@@ -395,8 +396,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return _run(parser, args)
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted; the output is as it was", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, f"{word}; the output is as it was", status)
 
 
 if __name__ == "__main__":

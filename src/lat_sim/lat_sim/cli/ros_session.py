@@ -15,8 +15,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from lat_planner.process_signals import TerminatedError, sigterm_raises, stop_status
+
 from lat_sim.cli.arguments import fail
-from lat_sim.cli.signals import TerminatedError, sigterm_raises, stop_status
 from lat_sim.errors import SimError
 from lat_sim.output_files import folder_lock, probe_output, staged_folder
 

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from lat_planner.process_signals import TerminatedError, stop_status
 
 from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
 from lat_sim.closed_loop.section import save_section
@@ -70,8 +71,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         fail(PROG, str(err))
     except OSError as err:
         fail(PROG, f"cannot write to {output}: {err.strerror or err}")
-    except KeyboardInterrupt:
-        fail(PROG, f"interrupted; {output} is as it was", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, f"{word}; {output} is as it was", status)
     for section in sections:
         print(output / f"{section.name}.npz")
     return 0

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from lat_planner.planner_parameters import PARAMETER_SPECS
+from lat_planner.process_signals import TerminatedError, stop_status
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import (
     OneLineArgumentParser,
@@ -174,11 +175,12 @@ def _study(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
                 )
     except (TunerError, SimError) as err:
         fail(PROG, str(err))
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
         fail(
             PROG,
-            f"interrupted after {len(cells)} of {len(horizons) * len(sample_times)} cells",
-            130,
+            f"{word} after {len(cells)} of {len(horizons) * len(sample_times)} cells",
+            status,
         )
     table = horizon_study.table_markdown(cells)
     try:
@@ -249,8 +251,9 @@ def _limit_sweep(parser: OneLineArgumentParser, args: argparse.Namespace) -> int
         table = write_sweep(args.out, names[0], name, points)
     except (TunerError, SimError, OSError) as err:
         fail(PROG, str(err))
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, word, status)
     print(table)
     return 0
 
@@ -601,12 +604,13 @@ def _protocol(
         )
     except (TunerError, SimError) as err:
         fail(PROG, str(err))
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
         fail(
             PROG,
-            f"interrupted; the finished sets and the last complete generation are kept in "
+            f"{word}; the finished sets and the last complete generation are kept in "
             f"{checkpoints}: continue with --resume",
-            130,
+            status,
         )
     several = len(searches) > 1
     spreads = {s.optimizer: repeats_summary(by_draw, s.optimizer) for s in searches}

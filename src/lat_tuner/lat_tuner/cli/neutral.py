@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from lat_planner.process_signals import TerminatedError, stop_status
 from lat_planner.weights import WEIGHT_NAMES
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
 from lat_sim.errors import SimError
@@ -59,8 +60,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         weights = neutral_weights(sections, probes)
     except (TunerError, SimError) as err:
         fail(PROG, str(err))
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted", 130)
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, word, status)
     if args.json:
         print(json.dumps({"neutral_cfp": neutral_cfp(weights)}))
         return 0

@@ -20,9 +20,9 @@ from typing import Any, cast
 
 import numpy as np
 from lat_planner.errors import ParameterError
+from lat_planner.process_signals import TerminatedError, sigterm_raises, stop_status
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import OneLineArgumentParser, fail
-from lat_sim.cli.signals import TerminatedError, sigterm_raises, stop_status
 from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.errors import SimError
 from lat_sim.output_files import OutputFolderError, folder_lock

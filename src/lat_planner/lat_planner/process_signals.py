@@ -1,0 +1,83 @@
+"""How every executable of the workspace stops on a signal.
+
+SIGINT (Ctrl-C) exits 130 and SIGTERM 143, each with one line on stderr saying what was
+kept (the planner node exits 0: a stop is its normal end). SIGINT is Python's
+KeyboardInterrupt; SIGTERM raises :class:`TerminatedError` the same way, so one
+``except`` catches both and :func:`stop_status` tells them apart.
+
+Every console script enters through :func:`launch`, which sets the SIGTERM handler
+*before* it imports the command's module (numpy, numba, rclpy: the first second of a
+run), so a signal at any moment after the interpreter's own start is one line, not a
+traceback nor Python's silent default. Imports no ROS, nothing outside the standard
+library: it lives in the lowest package so that all three share it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+__all__ = [
+    "INTERRUPTED_STATUS",
+    "TERMINATED_STATUS",
+    "TerminatedError",
+    "launch",
+    "sigterm_raises",
+    "stop_status",
+]
+
+INTERRUPTED_STATUS = 130  # 128 + SIGINT
+TERMINATED_STATUS = 143  # 128 + SIGTERM
+
+
+class TerminatedError(BaseException):
+    """SIGTERM arrived (a BaseException, like KeyboardInterrupt: no ``except Exception``
+    on the way out swallows it)."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise TerminatedError
+
+
+@contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """Inside, SIGTERM raises :class:`TerminatedError` in the main thread (elsewhere a
+    signal handler cannot be set: nothing changes); the previous handler comes back after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def stop_status(stop: BaseException) -> tuple[str, int]:
+    """The word and exit status of a stop: ("terminated", 143) or ("interrupted", 130)."""
+    if isinstance(stop, TerminatedError):
+        return "terminated", TERMINATED_STATUS
+    return "interrupted", INTERRUPTED_STATUS
+
+
+def launch(target: str, prog: str, *, status_on_stop: int | None = None) -> int:
+    """Run ``target`` (``"package.module:function"``, a main taking no arguments) as the
+    executable ``prog``, with SIGINT and SIGTERM raising from the first moment on (while
+    the module is imported too). A stop that the command's own main did not turn into
+    its line ends here as ``prog: interrupted`` or ``prog: terminated`` with 130 or 143
+    (``status_on_stop``, the planner's 0, says nothing)."""
+    module, _, function = target.partition(":")
+    with sigterm_raises():
+        try:
+            main = getattr(importlib.import_module(module), function)
+            return int(main())
+        except (KeyboardInterrupt, TerminatedError) as stop:
+            if status_on_stop is not None:  # a stop is this one's normal end: no line
+                return status_on_stop
+            word, status = stop_status(stop)
+            sys.stderr.write(f"{prog}: error: {word}\n")  # the form of every other one-line error
+            return status

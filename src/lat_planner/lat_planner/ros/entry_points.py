@@ -1,0 +1,10 @@
+"""The ``planner`` console script: :func:`lat_planner.process_signals.launch` imports
+the node (rclpy, numpy, OSQP) only once a signal is a clean stop (exit 0)."""
+
+from __future__ import annotations
+
+from lat_planner.process_signals import launch
+
+
+def planner() -> int:
+    return launch("lat_planner.ros.node:main", "planner", status_on_stop=0)
