@@ -142,6 +142,42 @@ def test_record_writes_inputs_outputs_diagnostics_and_tf(recorded: Path) -> None
         assert transform.transform.rotation.w == pytest.approx(pose.orientation.w, abs=1e-9)
 
 
+@pytest.mark.parametrize(("signal_name", "code"), [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_keeps_the_steps_recorded_so_far(
+    planner_in_namespace: object, tmp_path: Path, signal_name: str, code: int
+) -> None:
+    """Stopped mid-drive (real time, about 4 s in), ``--record`` holds the steps done so
+    far as a whole, readable bag, and the one line says how much."""
+    import signal
+    import time
+
+    out = tmp_path / "stopped"
+    command = [str(play_executable()), str(COMMA_BAG), "--rate", "1", "--record", str(out)]
+    command += ["--ros-args", "-r", f"__ns:={NAMESPACE}"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(6.0)
+        assert process.poll() is None, process.communicate()
+        process.send_signal(getattr(signal, signal_name))
+        sent = time.monotonic()
+        _, stderr = process.communicate(timeout=15)
+        waited = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == code, stderr
+    assert stderr.count("\n") == 1 and "Traceback" not in stderr and waited < 2.0, stderr
+    assert f"recorded in {out}" in stderr, stderr
+    assert not list(tmp_path.glob(".*"))  # no staging, no lock left beside it
+    _, counts, _ = read_bag(out)
+    steps = counts[f"{NAMESPACE}/odom"]
+    assert 1 <= steps < 1200  # some of the drive, not all of it (60 s at Ts = 0.05)
+    assert counts["/tf"] == steps
+    assert counts[TRAJECTORY_TOPIC] >= PLANNED_FRACTION * steps - 2
+    assert f"{sum(counts.values())} messages" in stderr
+
+
 @pytest.mark.xfail(
     strict=True,
     raises=AnyReaderError,
