@@ -24,6 +24,7 @@ from contextlib import contextmanager
 __all__ = [
     "INTERRUPTED_STATUS",
     "TERMINATED_STATUS",
+    "StopSignals",
     "TerminatedError",
     "launch",
     "sigterm_raises",
@@ -62,6 +63,33 @@ def stop_status(stop: BaseException) -> tuple[str, int]:
     if isinstance(stop, TerminatedError):
         return "terminated", TERMINATED_STATUS
     return "interrupted", INTERRUPTED_STATUS
+
+
+class StopSignals:
+    """SIGINT and SIGTERM for a process whose library also stops it by a handler of its
+    own: raised (KeyboardInterrupt, :class:`TerminatedError`) until :attr:`quiet` is set,
+    then only noted in :attr:`received`. rclpy's C handler shuts the context down and
+    then calls the handler it found at install; were that one to raise while an executor
+    spins, the exception would land in whatever bytecode runs then, half-making an rclpy
+    Task (seen: ``'Task' object has no attribute '_exception'`` at its ``__del__``, 1
+    SIGINT in 40). So: :meth:`install` before ``rclpy.init`` (a stop while the node is
+    made or configured, numba compiling, raises and is prompt), ``quiet = True`` before
+    the spin (a stop is then the context's shutdown alone)."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self.quiet = False
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.received = signum
+        if not self.quiet:
+            raise KeyboardInterrupt if signum == signal.SIGINT else TerminatedError
+
+    def install(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, self._note)
+            signal.signal(signal.SIGTERM, self._note)
+        return self
 
 
 def launch(target: str, prog: str, *, status_on_stop: int | None = None) -> int:

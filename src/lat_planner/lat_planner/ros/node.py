@@ -110,6 +110,7 @@ from lat_planner.planner_parameters import (
     StartupParameters,
     ros_bound_value,
 )
+from lat_planner.process_signals import StopSignals, TerminatedError
 from lat_planner.qp import PlanningProblem
 from lat_planner.ros.runtime import EXECUTORS, make_executor, message_class, topic_qos
 from lat_planner.ros.topics import (
@@ -359,10 +360,12 @@ class PlannerNode(LifecycleNode):
         self._writer = CdrWriter()
         self._status_name = self.get_fully_qualified_name()
         self._timer_period = parameters.sample_time
-        # Made by configure, removed by cleanup (a managed node: module docstring).
+        # Made by configure, removed by cleanup (a managed node: module docstring). Not
+        # named rclpy's own ``_subscriptions``/``_publishers``: replacing those lists hid
+        # the /clock subscription from the executor, so use_sim_time never advanced.
         self._active_now = False
-        self._subscriptions: list[Any] = []
-        self._publishers: list[Any] = []
+        self._input_subscriptions: list[Any] = []
+        self._output_publishers: list[Any] = []
         self._timer: Any = None
         self._summary_timer: Any = None
 
@@ -375,10 +378,10 @@ class PlannerNode(LifecycleNode):
         self._path_pub = self._publisher(PATH)
         self._status_pub = self._publisher(CYCLE_STATUS)
         self._diagnostics_pub = self._publisher(DIAGNOSTICS)
-        self._publishers = [
+        self._output_publishers = [
             self._trajectory_pub, self._path_pub, self._status_pub, self._diagnostics_pub,
         ]  # fmt: skip
-        self._subscriptions = [
+        self._input_subscriptions = [
             self.create_subscription(
                 message_class(topic),
                 topic.name,
@@ -434,11 +437,11 @@ class PlannerNode(LifecycleNode):
 
     def _remove_interfaces(self) -> None:
         self._destroy_timers()
-        for subscription in self._subscriptions:
+        for subscription in self._input_subscriptions:
             self.destroy_subscription(subscription)
-        for publisher in self._publishers:
+        for publisher in self._output_publishers:
             self.destroy_lifecycle_publisher(publisher)
-        self._subscriptions, self._publishers = [], []
+        self._input_subscriptions, self._output_publishers = [], []
         self._pending.clear()
         self._lanes.clear()
         self._newest.clear()
@@ -999,6 +1002,17 @@ def _main(args: Sequence[str] | None) -> int:
     except Exception as err:
         return _fail(f"bad ROS arguments: {err}")
     executor_name = _parse_non_ros_args(non_ros)
+    stops = StopSignals().install()
+    try:
+        return _run_node(argv, executor_name, stops)
+    except (KeyboardInterrupt, TerminatedError):  # while it was made or configured
+        rclpy.try_shutdown()
+        return 0
+
+
+def _run_node(argv: list[str], executor_name: str, stops: StopSignals) -> int:
+    """Start rclpy, make, configure and activate the node, spin until the context shuts
+    down; a signal before the spin raises (``stops``), during it it is rclpy's shutdown."""
     try:
         rclpy.init(args=argv)
     except Exception as err:
@@ -1009,8 +1023,8 @@ def _main(args: Sequence[str] | None) -> int:
         rclpy.try_shutdown()
         return _fail(str(err))
     except Exception:
-        # Ctrl-C or SIGTERM while the node is being made: rclpy's signal handler shut
-        # the context down, so creating the rest fails. That is a stop, not a fault.
+        # a signal while the node is being made: rclpy's signal handler shut the context
+        # down, so creating the rest fails. That is a stop, not a fault.
         if not rclpy.ok():
             rclpy.try_shutdown()
             return 0
@@ -1022,8 +1036,10 @@ def _main(args: Sequence[str] | None) -> int:
             return _fail("configure or activate failed (autostart): see the log above")
         executor = make_executor(executor_name)
         executor.add_node(node)
-        _spin(executor, node, executor_name)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        stops.quiet = True
+        if stops.received is None and rclpy.ok():
+            _spin(executor, node, executor_name)
+    except ExternalShutdownException:
         pass
     except Exception:
         # SIGINT/SIGTERM mid-cycle: rclpy shut the context down under a callback (e.g.

@@ -11,6 +11,7 @@ most 3 times a second; the same with RELIABLE publishers and with the lane in ``
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections import Counter
@@ -47,16 +48,31 @@ class VehicleStack:
         lane_frame: str,
         planner: str = "lat_planner",
         plan_points: int = 0,
+        sim_clock: tuple[float, float] | None = None,
     ) -> None:
+        """``sim_clock`` (start s, rate): the stack publishes ``/clock`` from there at that
+        rate of wall time, and its own clock (stamps, timers) is that simulated time."""
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry, Path
+        from rclpy.parameter import Parameter
         from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from rosgraph_msgs.msg import Clock
         from trajectory_msgs.msg import JointTrajectory
 
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node("vehicle", namespace=NAMESPACE, context=self.context)
+        self.sim_clock = sim_clock
+        self.node = rclpy.create_node(
+            "vehicle",
+            namespace=NAMESPACE,
+            context=self.context,
+            parameter_overrides=[Parameter("use_sim_time", value=sim_clock is not None)],
+        )
+        self.wall_start = time.monotonic()
+        if sim_clock is not None:
+            self.clock_pub = self.node.create_publisher(Clock, "/clock", 10)
+            self._publish_clock()  # the node's clock reads it from the first spin on
         qos = (
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
             if reliable
@@ -69,14 +85,13 @@ class VehicleStack:
         self.clock_origin_ns = self.node.get_clock().now().nanoseconds
         self.pending_lanes: list[tuple[float, Path]] = []
         self.trajectories: list[tuple[float, list[float]]] = []  # (received at, kappa per tau)
+        self.trajectory_stamps_ns: list[int] = []
         self.summaries: list[tuple[float, int, str]] = []  # (received at, level, message)
         planner = f"{NAMESPACE}/{planner}"
         self.node.create_subscription(
             JointTrajectory,
             f"{planner}/trajectory",
-            lambda m: self.trajectories.append(
-                (time.monotonic(), [p.positions[0] for p in m.points])
-            ),
+            self._on_trajectory,
             10,
         )
         self.node.create_subscription(
@@ -105,6 +120,22 @@ class VehicleStack:
         self.node.create_timer(0.005, self._deliver_lanes)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+
+    def _on_trajectory(self, msg: object) -> None:
+        self.trajectories.append((time.monotonic(), [p.positions[0] for p in msg.points]))  # type: ignore[attr-defined]  # rclpy's untyped objects
+        stamp = msg.header.stamp  # type: ignore[attr-defined]  # rclpy's untyped objects
+        self.trajectory_stamps_ns.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+
+    def _publish_clock(self) -> None:
+        """``/clock`` = start + rate * wall seconds since the stack began."""
+        from rosgraph_msgs.msg import Clock
+
+        assert self.sim_clock is not None
+        start_s, rate = self.sim_clock
+        now_ns = int((start_s + rate * (time.monotonic() - self.wall_start)) * 1e9)
+        msg = Clock()
+        self._stamp(msg.clock, now_ns)
+        self.clock_pub.publish(msg)
 
     def _now(self) -> tuple[int, float]:
         now_ns = self.node.get_clock().now().nanoseconds
@@ -183,6 +214,8 @@ class VehicleStack:
     def run(self, seconds: float) -> None:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
+            if self.sim_clock is not None:
+                self._publish_clock()
             self.executor.spin_once(timeout_sec=0.005)
 
     def close(self) -> None:
@@ -326,3 +359,48 @@ def test_the_cycle_status_names_the_sources(
         assert values["lane_source"] == lane_source, values
         assert values["curvature_rate_source"] == "previous_plan", values
         assert float(values["cycle_time_s"]) > 0.0
+
+
+SIM_START_S = 5000.0
+SIM_RATE = 0.5
+
+
+def test_use_sim_time_plans_on_the_simulated_clock(session_domain_id: int) -> None:
+    """With ``use_sim_time:=true`` the timer cycle runs on ``/clock``: at half speed it
+    plans about 5 times per wall second (10 Hz of simulated time), each trajectory
+    stamped with the simulated cycle time, and the plan follows the circle."""
+    from lat_planner.ros.launch import start_planner
+
+    config = Path(__file__).resolve().parents[2] / "config" / "planner.yaml"
+    process = start_planner(
+        config,
+        namespace=NAMESPACE,
+        parameters={"cycle_mode": "timer", "use_sim_time": "true"},
+        ros_args=["-r", "__node:=sim_time"],
+        domain_id=session_domain_id,
+    )
+    stack = VehicleStack(False, "base_link", planner="sim_time", sim_clock=(SIM_START_S, SIM_RATE))
+    try:
+        deadline = time.monotonic() + 30.0
+        while not stack.trajectories:
+            assert process.poll() is None, process.exit_reason()
+            assert time.monotonic() < deadline, ("no plan on sim time", stack.statuses[-3:])
+            stack.run(0.05)
+        begin = time.monotonic()
+        stack.run(SETTLE_S + MEASURE_S)
+        wall_end = time.monotonic()
+    finally:
+        stack.close()
+        process.close()
+    settled = begin + SETTLE_S
+    window = [k for t, k in stack.trajectories if settled <= t < settled + MEASURE_S]
+    per_wall_s = len(window) / MEASURE_S
+    assert 0.7 * 10 * SIM_RATE <= per_wall_s <= 1.3 * 10 * SIM_RATE, per_wall_s
+    sim_end_s = SIM_START_S + SIM_RATE * (wall_end - stack.wall_start)
+    stamps_s = [ns / 1e9 for ns in stack.trajectory_stamps_ns]
+    assert all(SIM_START_S <= t <= sim_end_s + 0.1 for t in stamps_s), (stamps_s[:3], sim_end_s)
+    # one cycle per Ts of simulated time (to the 2.5 ms steps of this /clock)
+    steps = [b - a for a, b in itertools.pairwise(stamps_s)]
+    assert sum(abs(step - 0.1) < 0.005 for step in steps) >= 0.9 * len(steps), steps
+    for kappa in window:
+        assert all(abs(k * RADIUS_M - 1.0) <= 0.1 for k in kappa[10:31]), kappa
