@@ -41,6 +41,7 @@ from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.prepare import PrepareOptions, prepare_drive, section_names
 from lat_sim.data.split import PAPER_TEST_FRACTION, split_sections
 from lat_sim.errors import SimError
+from lat_sim.output_files import atomic_write
 
 from lat_tuner.backends.base import make_backend
 from lat_tuner.data import raw_bags
@@ -296,6 +297,8 @@ def heat_map(cells: Sequence[CellOutcome], path: Path) -> Path:
                         color="black" if light else "white", fontsize=8)  # fmt: skip
     fig.colorbar(image, ax=ax)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:  # whole or not at all: a failed savefig leaves the previous plot
+        atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=110))
+    finally:
+        plt.close(fig)
     return path

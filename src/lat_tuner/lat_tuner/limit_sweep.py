@@ -20,6 +20,7 @@ from typing import NamedTuple
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.ride_limits import LIMIT_UNITS, RideLimit, parse_limit
+from lat_sim.output_files import atomic_write
 
 from lat_tuner.backends.base import InProcessBackend
 from lat_tuner.data import TuningData
@@ -139,8 +140,10 @@ def plot_sweep(path: Path, name: str, points: Sequence[SweepPoint]) -> None:
     axis.grid(True, alpha=0.3)
     axis.legend(fontsize="small")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    try:  # whole or not at all: a failed savefig leaves the previous plot
+        atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
+    finally:
+        plt.close(fig)
 
 
 def write_sweep(out: Path, set_name: str, name: str, points: Sequence[SweepPoint]) -> str:

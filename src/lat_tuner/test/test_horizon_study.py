@@ -1,21 +1,26 @@
 """Tests of lat_tuner.horizon_study: every cell on the same windows, a shorter horizon
-equal to preparing with it, the cost per second, one cell tuned end to end."""
+equal to preparing with it, the cost per second, one cell tuned end to end, the heat
+map written whole or not at all."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import BinaryIO, cast
 
 import numpy as np
 import pytest
 from lat_planner.weights import CostFunctionParameters
+from lat_sim.closed_loop.driving_dynamics import DrivingDynamics
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_writer import write_raw_bag
 from lat_sim.data.drives import SyntheticDriveOptions, synthetic_drive
 from lat_sim.data.prepare import PrepareOptions, prepare_drive
+from lat_sim.output_files import OutputFolderError
 from lat_tuner.errors import TunerError
 from lat_tuner.horizon_study import (
+    CellOutcome,
     cost_per_second,
     heat_map,
     prepare_study_data,
@@ -163,3 +168,30 @@ def test_bad_study_options_are_one_line(
     assert stop.value.code != 0
     err = capsys.readouterr().err
     assert message in err and err.strip().count("\n") == 0, err
+
+
+def test_a_failing_savefig_leaves_the_previous_heat_map(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The heat map is written whole or not at all (atomic_write): a savefig that fails
+    half-way (a full disk) leaves the plot before byte for byte, and no temporary."""
+    import errno
+
+    from matplotlib.figure import Figure
+
+    cell = CellOutcome(
+        8, 0.2, CostFunctionParameters(1.0, 1.0, 1.0, 1.0, 1.0), 1.0, 2.0, 1.5,
+        cast(DrivingDynamics, None), 1, 1, 0.1,
+    )  # fmt: skip  # heat_map reads N, Ts and the tuned test cost only
+    path = tmp_path / "study.png"
+    path.write_bytes(b"the plot before")
+
+    def half_written(self: Figure, stream: BinaryIO, **_: object) -> None:
+        stream.write(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Figure, "savefig", half_written)
+    with pytest.raises(OutputFolderError, match=r"study\.png: No space left on device"):
+        heat_map([cell], path)
+    assert path.read_bytes() == b"the plot before"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.png"]
