@@ -23,6 +23,14 @@ without one importing the other.
   the lock; it is hidden (``.NAME.staging-...``) and never taken for output.
   ``make=False`` leaves the folder to be made by the writer (a rosbag2 writer makes its
   own bag folder).
+- :func:`file_set`: several files of one folder replaced together (tune's tuned.yaml,
+  report.json, report.md and plots), when the folder holds other files too (the
+  checkpoint) so that it cannot be swapped whole. The files are staged in a hidden
+  folder inside it; a journal (``.NAME.commit``) written atomically once all are
+  complete lists them, then each is renamed over its target and the journal removed. A
+  writer killed after the journal is rolled forward by the next opening of the set; one
+  killed before it leaves staging that is removed (its process gone) and never taken for
+  output. The folder holds the previous set or the new one, whole.
 
 Only :class:`OutputFolderError` (a :class:`~lat_sim.errors.SimError`) leaves this module;
 messages name the path.
@@ -34,6 +42,7 @@ import contextlib
 import ctypes
 import errno
 import fcntl
+import json
 import os
 import shutil
 import signal
@@ -54,6 +63,7 @@ __all__ = [
     "atomic_write_text",
     "cause",
     "check_replaceable",
+    "file_set",
     "folder_lock",
     "lock_path",
     "probe_output",
@@ -367,17 +377,21 @@ def _fsync_folder(folder: Path) -> None:
             os.close(fd)
 
 
+_HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}  # SIGTERM: the CLIs raise on it as on Ctrl-C
+
+
 @contextlib.contextmanager
 def _interrupts_held() -> Iterator[None]:
-    """Hold SIGINT back for a few system calls that must not be cut between."""
+    """Hold SIGINT and SIGTERM back for a few system calls that must not be cut between
+    (they are delivered once these are done)."""
     main = threading.current_thread() is threading.main_thread()
     if main:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
     try:
         yield
     finally:
-        if main:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        if main:  # unblock only what this blocked (a caller may hold some itself)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD_SIGNALS - blocked)
 
 
 def _commit(staged: Path, target: Path) -> None:
@@ -471,3 +485,185 @@ def staged_folder(target: str | Path, make: bool = True) -> Iterator[StagedFolde
     finally:
         # Not committed: what was written; committed: the old folder, swapped out.
         shutil.rmtree(staging, ignore_errors=True)
+
+
+def _set_staging_prefix(name: str) -> str:
+    return f".{name}.set-"
+
+
+def _journal_path(folder: Path, name: str) -> Path:
+    return folder / f".{name}.commit"
+
+
+def _members_path(folder: Path, name: str) -> Path:
+    """The file that lists a set's members (what a ``replace`` set removes of the last)."""
+    return folder / f".{name}.files"
+
+
+def _read_json(path: Path) -> object:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as err:
+        why = cause(err) if isinstance(err, OSError) else f"not JSON ({err})"
+        raise OutputFolderError(f"cannot read {path}: {why}") from err
+
+
+def _plain_names(value: object, path: Path) -> list[str]:
+    """``value`` as a list of plain file names (no folder, no ``..``) or one error."""
+    if not isinstance(value, list) or not all(
+        isinstance(n, str) and n and "/" not in n and n not in (".", "..") for n in value
+    ):
+        raise OutputFolderError(f"cannot read {path}: not a list of file names")
+    return list(value)
+
+
+def _roll_forward(folder: Path, journal: Path) -> None:
+    """Finish the commit ``journal`` records: every staged file still in its staging
+    folder renamed over its target (the others are in place already), what the set no
+    longer holds removed, the journal and the staging folder removed. Every step can be
+    repeated, so a writer killed here is finished by the next."""
+    record = _read_json(journal)
+    if not isinstance(record, dict) or not isinstance(record.get("staging"), str):
+        raise OutputFolderError(f"cannot read {journal}: not a commit journal")
+    staging = folder / Path(record["staging"]).name
+    for member in _plain_names(record.get("files"), journal):
+        with contextlib.suppress(FileNotFoundError):  # renamed before a kill
+            os.replace(staging / member, folder / member)
+    for member in _plain_names(record.get("remove", []), journal):
+        with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+            os.unlink(folder / member)
+    _fsync_folder(folder)
+    os.unlink(journal)
+    _fsync_folder(folder)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
+def _recover_set(folder: Path, name: str) -> None:
+    """Before a set is written: an interrupted commit rolled forward (its journal says
+    every staged file was complete), then staging of killed writers removed (no journal:
+    a partial set, never output). A live writer's staging is left alone."""
+    prefix = _set_staging_prefix(name)
+    journal = _journal_path(folder, name)
+    if journal.exists():
+        record = _read_json(journal)
+        staged = record.get("staging") if isinstance(record, dict) else None
+        ours = isinstance(staged, str) and staged.startswith(f"{prefix}{os.getpid()}-")
+        if isinstance(staged, str) and not ours and not _writer_gone(staged, prefix):
+            raise FolderBusyError(
+                f"{folder} is being written: {journal} is the commit of a running process; "
+                "wait for it to finish or choose another output"
+            )
+        with _interrupts_held():
+            _roll_forward(folder, journal)
+    for stale in folder.glob(f"{glob_escape(prefix)}*"):
+        if stale.is_dir() and not stale.is_symlink() and _writer_gone(stale.name, prefix):
+            shutil.rmtree(stale, ignore_errors=True)
+
+
+class FileSet:
+    """What :func:`file_set` yields: ``path(NAME)`` to write each file at, ``commit()``
+    to put them all in place."""
+
+    def __init__(self, folder: Path, name: str, staging: Path, replace: bool) -> None:
+        self.folder = folder
+        self.name = name
+        self.staging = staging
+        self.replace = replace
+        self.committed = False
+
+    def path(self, member: str) -> Path:
+        """Where to write the set's file ``member`` (a plain name in the folder)."""
+        if not member or "/" in member or member.startswith("."):
+            raise OutputFolderError(
+                f"cannot write {self.folder / member}: a set holds plain file names only"
+            )
+        return self.staging / member
+
+    def commit(self) -> None:
+        """Put every file written in place of its namesake in the folder, together (a
+        ``replace`` set also removes what the last set held and this one does not).
+
+        Raises:
+            OutputFolderError: nothing could be put in place (the folder is as it was),
+                or a rename failed after the journal (the next opening finishes it).
+        """
+        members = sorted(
+            p.name for p in self.staging.iterdir() if p.is_file() and not p.name.startswith(".")
+        )
+        kept = _members_path(self.folder, self.name)
+        last = _read_json(kept)
+        before = _plain_names(last, kept) if last is not None else []
+        listed = sorted(set(members) | (set() if self.replace else set(before)))
+        try:
+            for member in members:
+                target = self.folder / member
+                if target.is_dir() and not target.is_symlink():
+                    raise OutputFolderError(f"cannot write {target}: it is a folder")
+                fd = os.open(self.staging / member, os.O_RDONLY)
+                try:
+                    os.fsync(fd)  # complete on disk before the journal says so
+                finally:
+                    os.close(fd)
+            atomic_write_text(self.staging / kept.name, json.dumps(listed) + "\n")
+            _fsync_folder(self.staging)
+            journal = _journal_path(self.folder, self.name)
+            record = {
+                "staging": self.staging.name,
+                "files": [*members, kept.name],
+                "remove": sorted(set(before) - set(listed)),
+            }
+            with _interrupts_held():
+                atomic_write_text(journal, json.dumps(record, indent=1) + "\n")
+                self.committed = True  # from here on the set is the new one
+                _roll_forward(self.folder, journal)
+        except OutputFolderError:
+            raise
+        except OSError as err:
+            raise OutputFolderError(
+                f"cannot write {self.folder / self.name}: {cause(err)}"
+                + ("; the next write puts the new set in place" if self.committed else "")
+            ) from err
+
+
+@contextlib.contextmanager
+def file_set(folder: str | Path, name: str, replace: bool = True) -> Iterator[FileSet]:
+    """Files of ``folder`` written as one set ``name`` (hidden names ``.NAME.*`` in the
+    folder are its own): each is written at ``path(FILE)`` in a staging folder inside
+    ``folder`` (same file system), and ``commit()`` puts all in place together. Without a
+    commit (an error, an interrupt) the staging is removed and the folder is as it was;
+    a kill at any moment leaves the previous set or the new one (see the module).
+
+    ``replace``: the set is the files written now (files of the last set not written
+    again are removed); ``replace=False`` adds to or updates the last set. Opening a
+    set first finishes or removes what an interrupted writer left. Call it under
+    :func:`folder_lock` of ``folder`` where other processes may write it.
+
+    Raises:
+        OutputFolderError: the folder or its staging cannot be made, or a journal is
+            unreadable.
+        FolderBusyError: a running process is committing a set of the same name.
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        _recover_set(folder, name)
+        staging = Path(
+            tempfile.mkdtemp(prefix=f"{_set_staging_prefix(name)}{os.getpid()}-", dir=folder)
+        )
+    except OutputFolderError:
+        raise
+    except OSError as err:
+        raise OutputFolderError(f"cannot write to {folder}: {_where(err, folder)}") from err
+    files = FileSet(folder, name, staging, replace)
+    try:
+        yield files
+    except OutputFolderError as err:  # name the output, not its staging name
+        shown = str(err).replace(f"{staging}{os.sep}", f"{folder}{os.sep}")
+        if shown == str(err):
+            raise
+        raise OutputFolderError(shown) from err
+    finally:
+        if not _journal_path(folder, name).exists():  # else the next opening finishes it
+            shutil.rmtree(staging, ignore_errors=True)

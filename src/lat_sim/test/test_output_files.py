@@ -1,5 +1,6 @@
 """Writing outputs safely (lat_sim.output_files): files whole or not at all, one
-writer per folder, folders replaced in one step; nothing written through a link."""
+writer per folder, folders replaced in one step, sets of files replaced together;
+nothing written through a link."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from lat_sim.output_files import (
     OutputFolderError,
     atomic_write,
     atomic_write_text,
+    file_set,
     folder_lock,
     lock_path,
     probe_output,
@@ -200,3 +202,110 @@ def test_a_real_full_disk_leaves_the_old_file(small_tmpfs: Path) -> None:
             atomic_write_text(staging.path / "a.npz", "y" * 2 * 2**20)
             staging.commit()
     assert not staged.exists() and [p.name for p in small_tmpfs.iterdir()] == [path.name]
+
+
+def _write_set(folder: Path, files: dict[str, bytes], replace: bool = True) -> None:
+    with file_set(folder, "report", replace=replace) as staged:
+        for name, data in files.items():
+            atomic_write(staged.path(name), lambda stream, data=data: stream.write(data))
+        staged.commit()
+
+
+def _contents(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+OLD_SET = {"tuned.yaml": b"old yaml", "report.json": b"old json", "report.md": b"old md"}
+NEW_SET = {"tuned.yaml": b"new yaml", "report.json": b"new json", "report.md": b"new md"}
+
+
+def _visible(folder: Path) -> dict[str, bytes]:
+    """What a reader takes for output: the files, less the set's hidden bookkeeping."""
+    return {n: b for n, b in _contents(folder).items() if not n.startswith(".")}
+
+
+def test_a_file_set_failing_at_its_third_file_leaves_the_previous_set(tmp_path: Path) -> None:
+    (tmp_path / "checkpoint.npz").write_bytes(b"not the set's")
+    _write_set(tmp_path, OLD_SET)
+    before = _contents(tmp_path)
+
+    def full_disk(stream: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OutputFolderError, match=rf"^cannot write {tmp_path}/report\.md: No space"):
+        with file_set(tmp_path, "report") as staged:
+            atomic_write_text(staged.path("tuned.yaml"), "new yaml")
+            atomic_write_text(staged.path("report.json"), "new json")
+            atomic_write(staged.path("report.md"), full_disk)
+            staged.commit()
+    assert _contents(tmp_path) == before  # byte for byte, and no staging left
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before)
+    with pytest.raises(KeyboardInterrupt):  # an interrupt before the commit: the same
+        with file_set(tmp_path, "report") as staged:
+            atomic_write_text(staged.path("tuned.yaml"), "new yaml")
+            raise KeyboardInterrupt
+    assert _contents(tmp_path) == before
+    _write_set(tmp_path, NEW_SET)
+    assert _visible(tmp_path) == {**NEW_SET, "checkpoint.npz": b"not the set's"}
+
+
+def test_a_set_replaces_the_last_one_or_adds_to_it(tmp_path: Path) -> None:
+    _write_set(tmp_path, {**OLD_SET, "test_s1.png": b"plot"})
+    _write_set(tmp_path, NEW_SET)  # a new set: the old plot goes with it
+    assert _visible(tmp_path) == NEW_SET
+    _write_set(tmp_path, {"tuned_scheduled.yaml": b"s", "report.json": b"j2"}, replace=False)
+    assert _visible(tmp_path) == {**NEW_SET, "tuned_scheduled.yaml": b"s", "report.json": b"j2"}
+    with pytest.raises(OutputFolderError, match="plain file names only"):
+        with file_set(tmp_path, "report") as staged:
+            staged.path("../escape")
+
+
+KILL_AFTER_JOURNAL = """
+import os, signal, sys
+from pathlib import Path
+from lat_sim import output_files
+
+def killed(folder, journal):  # kill -9 between the journal and the renames
+    os.kill(os.getpid(), signal.SIGKILL)
+
+output_files._roll_forward = killed
+with output_files.file_set(Path(sys.argv[1]), "report") as staged:
+    for name in ("tuned.yaml", "report.json", "report.md"):
+        output_files.atomic_write_text(staged.path(name), "new " + name)
+    staged.commit()
+"""
+
+
+def test_a_writer_killed_after_its_journal_is_rolled_forward_by_the_next(
+    tmp_path: Path,
+) -> None:
+    _write_set(tmp_path, OLD_SET)
+    # The child imports the lat_sim under test (this worktree's or the installed one).
+    here = str(Path(output_files.__file__).parents[1])
+    path = os.pathsep.join([here, *filter(None, [os.environ.get("PYTHONPATH")])])
+    killed = subprocess.run(
+        [sys.executable, "-c", KILL_AFTER_JOURNAL, str(tmp_path)],
+        env={**os.environ, "PYTHONPATH": path},
+    )
+    assert killed.returncode == -9
+    assert (tmp_path / ".report.commit").exists()  # the journal: every file is complete
+    assert _visible(tmp_path) == OLD_SET  # killed before the first rename
+    with file_set(tmp_path, "report"):  # opening the set again finishes the commit
+        pass
+    assert _visible(tmp_path) == {n: f"new {n}".encode() for n in OLD_SET}
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == [".report.files"]
+
+
+def test_a_dead_writers_staging_is_removed_never_taken_a_live_ones_stays(
+    tmp_path: Path,
+) -> None:
+    _write_set(tmp_path, OLD_SET)
+    dead = tmp_path / ".report.set-999999999-x"  # its process is gone
+    live = tmp_path / f".report.set-{os.getppid()}-y"  # a writer still running
+    for staging in (dead, live):
+        staging.mkdir()
+        (staging / "report.json").write_text("half of a killed set")
+    with file_set(tmp_path, "report"):  # no commit: nothing but the clean-up
+        assert not dead.exists() and live.exists()
+    assert _visible(tmp_path) == OLD_SET
+    assert (live / "report.json").exists()
