@@ -30,7 +30,8 @@ without one importing the other.
   complete lists them, then each is renamed over its target and the journal removed. A
   writer killed after the journal is rolled forward by the next opening of the set; one
   killed before it leaves staging that is removed (its process gone) and never taken for
-  output. The folder holds the previous set or the new one, whole.
+  output. The folder holds the previous set or the new one, whole; nothing is left
+  beside it once a commit is done.
 
 Only :class:`OutputFolderError` (a :class:`~lat_sim.errors.SimError`) leaves this module;
 messages name the path.
@@ -495,11 +496,6 @@ def _journal_path(folder: Path, name: str) -> Path:
     return folder / f".{name}.commit"
 
 
-def _members_path(folder: Path, name: str) -> Path:
-    """The file that lists a set's members (what a ``replace`` set removes of the last)."""
-    return folder / f".{name}.files"
-
-
 def _read_json(path: Path) -> object:
     try:
         return json.loads(path.read_text(encoding="utf-8"))
@@ -563,27 +559,36 @@ def _recover_set(folder: Path, name: str) -> None:
 
 
 class FileSet:
-    """What :func:`file_set` yields: ``path(NAME)`` to write each file at, ``commit()``
-    to put them all in place."""
+    """What :func:`file_set` yields: ``path(NAME)`` to write each file at, ``remove(NAME)``
+    for a file of the last set that the new one does not have, ``commit()`` to put them
+    all in place."""
 
-    def __init__(self, folder: Path, name: str, staging: Path, replace: bool) -> None:
+    def __init__(self, folder: Path, name: str, staging: Path) -> None:
         self.folder = folder
         self.name = name
         self.staging = staging
-        self.replace = replace
+        self.removed: set[str] = set()
         self.committed = False
 
-    def path(self, member: str) -> Path:
-        """Where to write the set's file ``member`` (a plain name in the folder)."""
+    def _checked(self, member: str) -> str:
         if not member or "/" in member or member.startswith("."):
             raise OutputFolderError(
                 f"cannot write {self.folder / member}: a set holds plain file names only"
             )
-        return self.staging / member
+        return member
+
+    def path(self, member: str) -> Path:
+        """Where to write the set's file ``member`` (a plain name in the folder)."""
+        return self.staging / self._checked(member)
+
+    def remove(self, member: str) -> None:
+        """Remove ``member`` from the folder with the commit, unless it is written (the
+        last set's file that this one replaces by nothing: a plot no longer made)."""
+        self.removed.add(self._checked(member))
 
     def commit(self) -> None:
-        """Put every file written in place of its namesake in the folder, together (a
-        ``replace`` set also removes what the last set held and this one does not).
+        """Put every file written in place of its namesake in the folder, and remove
+        what :meth:`remove` named, together.
 
         Raises:
             OutputFolderError: nothing could be put in place (the folder is as it was),
@@ -592,10 +597,6 @@ class FileSet:
         members = sorted(
             p.name for p in self.staging.iterdir() if p.is_file() and not p.name.startswith(".")
         )
-        kept = _members_path(self.folder, self.name)
-        last = _read_json(kept)
-        before = _plain_names(last, kept) if last is not None else []
-        listed = sorted(set(members) | (set() if self.replace else set(before)))
         try:
             for member in members:
                 target = self.folder / member
@@ -606,13 +607,12 @@ class FileSet:
                     os.fsync(fd)  # complete on disk before the journal says so
                 finally:
                     os.close(fd)
-            atomic_write_text(self.staging / kept.name, json.dumps(listed) + "\n")
             _fsync_folder(self.staging)
             journal = _journal_path(self.folder, self.name)
             record = {
                 "staging": self.staging.name,
-                "files": [*members, kept.name],
-                "remove": sorted(set(before) - set(listed)),
+                "files": members,
+                "remove": sorted(self.removed - set(members)),
             }
             with _interrupts_held():
                 atomic_write_text(journal, json.dumps(record, indent=1) + "\n")
@@ -628,16 +628,15 @@ class FileSet:
 
 
 @contextlib.contextmanager
-def file_set(folder: str | Path, name: str, replace: bool = True) -> Iterator[FileSet]:
+def file_set(folder: str | Path, name: str) -> Iterator[FileSet]:
     """Files of ``folder`` written as one set ``name`` (hidden names ``.NAME.*`` in the
     folder are its own): each is written at ``path(FILE)`` in a staging folder inside
     ``folder`` (same file system), and ``commit()`` puts all in place together. Without a
     commit (an error, an interrupt) the staging is removed and the folder is as it was;
     a kill at any moment leaves the previous set or the new one (see the module).
 
-    ``replace``: the set is the files written now (files of the last set not written
-    again are removed); ``replace=False`` adds to or updates the last set. Opening a
-    set first finishes or removes what an interrupted writer left. Call it under
+    Files of the folder not written are kept, unless ``remove(FILE)`` names them. Opening
+    a set first finishes or removes what an interrupted writer left. Call it under
     :func:`folder_lock` of ``folder`` where other processes may write it.
 
     Raises:
@@ -656,7 +655,7 @@ def file_set(folder: str | Path, name: str, replace: bool = True) -> Iterator[Fi
         raise
     except OSError as err:
         raise OutputFolderError(f"cannot write to {folder}: {_where(err, folder)}") from err
-    files = FileSet(folder, name, staging, replace)
+    files = FileSet(folder, name, staging)
     try:
         yield files
     except OutputFolderError as err:  # name the output, not its staging name

@@ -204,10 +204,12 @@ def test_a_real_full_disk_leaves_the_old_file(small_tmpfs: Path) -> None:
     assert not staged.exists() and [p.name for p in small_tmpfs.iterdir()] == [path.name]
 
 
-def _write_set(folder: Path, files: dict[str, bytes], replace: bool = True) -> None:
-    with file_set(folder, "report", replace=replace) as staged:
+def _write_set(folder: Path, files: dict[str, bytes], remove: tuple[str, ...] = ()) -> None:
+    with file_set(folder, "report") as staged:
         for name, data in files.items():
             atomic_write(staged.path(name), lambda stream, data=data: stream.write(data))
+        for name in remove:
+            staged.remove(name)
         staged.commit()
 
 
@@ -217,11 +219,6 @@ def _contents(folder: Path) -> dict[str, bytes]:
 
 OLD_SET = {"tuned.yaml": b"old yaml", "report.json": b"old json", "report.md": b"old md"}
 NEW_SET = {"tuned.yaml": b"new yaml", "report.json": b"new json", "report.md": b"new md"}
-
-
-def _visible(folder: Path) -> dict[str, bytes]:
-    """What a reader takes for output: the files, less the set's hidden bookkeeping."""
-    return {n: b for n, b in _contents(folder).items() if not n.startswith(".")}
 
 
 def test_a_file_set_failing_at_its_third_file_leaves_the_previous_set(tmp_path: Path) -> None:
@@ -245,16 +242,16 @@ def test_a_file_set_failing_at_its_third_file_leaves_the_previous_set(tmp_path: 
             atomic_write_text(staged.path("tuned.yaml"), "new yaml")
             raise KeyboardInterrupt
     assert _contents(tmp_path) == before
-    _write_set(tmp_path, NEW_SET)
-    assert _visible(tmp_path) == {**NEW_SET, "checkpoint.npz": b"not the set's"}
+    _write_set(tmp_path, NEW_SET)  # nothing beside the files once committed
+    assert _contents(tmp_path) == {**NEW_SET, "checkpoint.npz": b"not the set's"}
 
 
-def test_a_set_replaces_the_last_one_or_adds_to_it(tmp_path: Path) -> None:
+def test_a_set_updates_some_files_and_removes_those_named(tmp_path: Path) -> None:
     _write_set(tmp_path, {**OLD_SET, "test_s1.png": b"plot"})
-    _write_set(tmp_path, NEW_SET)  # a new set: the old plot goes with it
-    assert _visible(tmp_path) == NEW_SET
-    _write_set(tmp_path, {"tuned_scheduled.yaml": b"s", "report.json": b"j2"}, replace=False)
-    assert _visible(tmp_path) == {**NEW_SET, "tuned_scheduled.yaml": b"s", "report.json": b"j2"}
+    _write_set(tmp_path, {"report.json": b"j2", "test_s2.png": b"p2"}, remove=("test_s1.png",))
+    assert _contents(tmp_path) == {**OLD_SET, "report.json": b"j2", "test_s2.png": b"p2"}
+    _write_set(tmp_path, {"report.md": b"m3"}, remove=("report.md", "absent.png"))
+    assert (tmp_path / "report.md").read_bytes() == b"m3"  # written: not removed
     with pytest.raises(OutputFolderError, match="plain file names only"):
         with file_set(tmp_path, "report") as staged:
             staged.path("../escape")
@@ -289,11 +286,11 @@ def test_a_writer_killed_after_its_journal_is_rolled_forward_by_the_next(
     )
     assert killed.returncode == -9
     assert (tmp_path / ".report.commit").exists()  # the journal: every file is complete
-    assert _visible(tmp_path) == OLD_SET  # killed before the first rename
+    assert {n: (tmp_path / n).read_bytes() for n in OLD_SET} == OLD_SET  # before any rename
     with file_set(tmp_path, "report"):  # opening the set again finishes the commit
         pass
-    assert _visible(tmp_path) == {n: f"new {n}".encode() for n in OLD_SET}
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == [".report.files"]
+    assert _contents(tmp_path) == {n: f"new {n}".encode() for n in OLD_SET}
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(OLD_SET)  # journal gone
 
 
 def test_a_dead_writers_staging_is_removed_never_taken_a_live_ones_stays(
@@ -307,5 +304,5 @@ def test_a_dead_writers_staging_is_removed_never_taken_a_live_ones_stays(
         (staging / "report.json").write_text("half of a killed set")
     with file_set(tmp_path, "report"):  # no commit: nothing but the clean-up
         assert not dead.exists() and live.exists()
-    assert _visible(tmp_path) == OLD_SET
+    assert _contents(tmp_path) == OLD_SET  # the killed set was never taken for output
     assert (live / "report.json").exists()

@@ -10,6 +10,12 @@ How far to trust the result: ``test_change`` (the relative test change with a
 paired-bootstrap 95 % interval over test sections, :mod:`lat_tuner.change_interval`),
 each section's share of J (``costs.<split>.sections``) and ``warnings``
 (:mod:`lat_tuner.report_warnings`; the closed loops' stage costs feed cost_concentrated).
+
+The files are one set (:func:`lat_sim.output_files.file_set`, named :data:`REPORT_SET`):
+each stage that writes them (the summary, the full report with its plots, the speed
+schedule, the validation through a planner node) puts all its files in place together,
+so a failure at any moment leaves the folder with the set before or the new one, never a
+new tuned.yaml beside an old report.json.
 """
 
 from __future__ import annotations
@@ -47,7 +53,7 @@ from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
 from lat_sim.data.extrapolation import extrapolation_summary
 from lat_sim.data.split import duration_s
-from lat_sim.output_files import atomic_write, atomic_write_text
+from lat_sim.output_files import FileSet, atomic_write, atomic_write_text, file_set
 
 from lat_tuner.change_interval import paired_change_interval, relative_change
 from lat_tuner.data import TuningData, fingerprint
@@ -66,6 +72,7 @@ from lat_tuner.tune import TuneResult
 PLANNER_NODE = "/**/lat_planner"  # any namespace: also the tuner's worker pairs
 PLANNERS = ("dcfp_planner", "tuned_planner")
 DYNAMICS_PLOT = "driving_dynamics.png"
+REPORT_SET = "report"  # the file set of tune's outputs (.report.* in --out are its own)
 # report.json's own statement of the definitions (README, "Driving dynamics").
 DYNAMICS_DEFINITIONS = {
     "rows": "k = 0..M-2 of every section (the M-1 closed-loop steps, Ts each), pooled; "
@@ -562,8 +569,10 @@ def plot_test_section(
     for axis in axes:
         axis.grid(True, alpha=0.3)
     fig.tight_layout()
-    atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
-    plt.close(fig)
+    try:
+        atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
+    finally:
+        plt.close(fig)
 
 
 def plot_driving_dynamics(
@@ -606,8 +615,10 @@ def plot_driving_dynamics(
     axes[0].legend(loc="upper right", fontsize="small")
     axes[1].set_xlabel(f"t / s (section {section.name})")
     fig.tight_layout()
-    atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
-    plt.close(fig)
+    try:
+        atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=100))
+    finally:
+        plt.close(fig)
 
 
 def schedule_markdown(block: dict[str, Any]) -> list[str]:
@@ -657,34 +668,62 @@ def add_speed_schedule(
     sections: Sequence[PreparedSection],
 ) -> None:
     """``tune --speed-bands``: the schedule's params file (tuned_scheduled.yaml, and
-    tuned.yaml if it is kept) and its block in report.json and report.md."""
-    write_params_file(out / "tuned_scheduled.yaml", schedule, sections)
-    if block["kept"]:
-        write_params_file(out / "tuned.yaml", schedule, sections)
+    tuned.yaml if it is kept) and its block in report.json and report.md, added to the
+    report's set together."""
     report["speed_schedule"] = block
-    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
-    write_markdown(out / "report.md", report)
+    with file_set(out, REPORT_SET) as files:  # added to the set: nothing removed
+        write_params_file(files.path("tuned_scheduled.yaml"), schedule, sections)
+        if block["kept"]:
+            write_params_file(files.path("tuned.yaml"), schedule, sections)
+        write_report_files(files, report)
+        files.commit()
 
 
 def add_ros_validation(out: Path, report: dict[str, object], validation: dict[str, object]) -> None:
-    """Add a planner node's validation to report.json and report.md."""
+    """Add a planner node's validation to report.json and report.md (together)."""
     report["ros_validation"] = validation
-    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
-    write_markdown(out / "report.md", report)
+    with file_set(out, REPORT_SET) as files:
+        write_report_files(files, report)
+        files.commit()
+
+
+def drop_previous_outputs(files: FileSet, out: Path) -> None:
+    """Name for removal what the report before in ``out`` wrote that a new one may not
+    (its plots, tuned_scheduled.yaml): written again, they are kept. Only the files the
+    old report.json lists go, never others in the folder."""
+    try:
+        previous = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return  # no report before (or not ours): nothing of it to remove
+    if not isinstance(previous, dict):
+        return
+    plots = previous.get("plots")
+    for name in plots if isinstance(plots, list) else []:
+        if isinstance(name, str) and name.endswith(".png") and "/" not in name:
+            files.remove(name)
+    if previous.get("speed_schedule"):
+        files.remove("tuned_scheduled.yaml")
+
+
+def write_report_files(files: FileSet, report: dict[str, Any]) -> None:
+    """report.json and report.md of ``report`` into the set being written."""
+    atomic_write_text(files.path("report.json"), json.dumps(report, indent=2) + "\n")
+    write_markdown(files.path("report.md"), report)
 
 
 def write_summary(
     out: Path, result: TuneResult, data: TuningData
 ) -> tuple[dict[str, Any], CostFunctionParameters]:
     """The part of :func:`write_outputs` without closed loops: tuned.yaml, and report.json
-    and report.md of the summary (costs, search, settings, data). Returns the report and
-    the tuned planner's parameters."""
-    out.mkdir(parents=True, exist_ok=True)
+    and report.md of the summary (costs, search, settings, data), as the report's set.
+    Returns the report and the tuned planner's parameters."""
     report = summarize(result, data)
     tuned = scaled_like(result.tuned_cfp, result.dcfp)
-    write_params_file(out / "tuned.yaml", tuned, data.train)
-    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
-    write_markdown(out / "report.md", report)
+    with file_set(out, REPORT_SET) as files:
+        drop_previous_outputs(files, out)
+        write_params_file(files.path("tuned.yaml"), tuned, data.train)
+        write_report_files(files, report)
+        files.commit()
     return report, tuned
 
 
@@ -710,8 +749,11 @@ def write_outputs(
     out: Path, result: TuneResult, data: TuningData, plots: bool = True
 ) -> dict[str, object]:
     """tuned.yaml, report.json, report.md and (optionally) the plots: the test section's
-    states and the driving dynamics of the longest test section (train without a test set)."""
-    report, tuned = write_summary(out, result, data)
+    states and the driving dynamics of the longest test section (train without a test set).
+    They replace the report's set together once all are written (the plots and schedule
+    of the report before that this one does not have go with it)."""
+    report = summarize(result, data)
+    tuned = scaled_like(result.tuned_cfp, result.dcfp)
     cfps = {"dcfp_planner": result.dcfp.as_planner_parameters(decay=1.0), "tuned_planner": tuned}
     splits = {"train": data.train, "test": data.test}
     runs = {
@@ -738,35 +780,53 @@ def write_outputs(
         report["deviations"] = {
             planner: state_deviations(runs["test"][planner]) for planner in PLANNERS
         }
-    if plots:
-        report["plots"] = []
-        if data.test:
-            longest = int(np.argmax([s.steps for s in data.test]))
-            name = f"test_{data.test[longest].name}.png"
-            plot_test_section(
-                out / name,
-                data.test[longest],
-                runs["test"]["dcfp_planner"][longest],
-                runs["test"]["tuned_planner"][longest],
-            )
-            report["plots"].append(name)
-        split = "test" if data.test else "train"
-        sections = splits[split]
-        longest = int(np.argmax([s.steps for s in sections]))
-        plot_driving_dynamics(
-            out / DYNAMICS_PLOT,
-            sections[longest],
-            drives[split]["dcfp_planner"][longest],
-            drives[split]["tuned_planner"][longest],
-            split,
-            result.limits,
-        )
-        report["plots"].append(DYNAMICS_PLOT)
-        dynamics["plot"] = {
-            "file": DYNAMICS_PLOT,
-            "split": split,
-            "section": sections[longest].name,
-        }
-    atomic_write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
-    write_markdown(out / "report.md", report)
+    with file_set(out, REPORT_SET) as files:
+        drop_previous_outputs(files, out)
+        write_params_file(files.path("tuned.yaml"), tuned, data.train)
+        if plots:
+            write_plots(files, report, result, data, runs, drives)
+        write_report_files(files, report)
+        files.commit()
     return report
+
+
+def write_plots(
+    files: FileSet,
+    report: dict[str, Any],
+    result: TuneResult,
+    data: TuningData,
+    runs: dict[str, dict[str, list[ClosedLoopResult]]],
+    drives: dict[str, dict[str, list[SectionDynamics]]],
+) -> None:
+    """The report's plots into the set being written, named in ``report["plots"]`` (and
+    the driving-dynamics plot in ``report["driving_dynamics"]["plot"]``)."""
+    dynamics = report["driving_dynamics"]
+    splits = {"train": data.train, "test": data.test}
+    report["plots"] = []
+    if data.test:
+        longest = int(np.argmax([s.steps for s in data.test]))
+        name = f"test_{data.test[longest].name}.png"
+        plot_test_section(
+            files.path(name),
+            data.test[longest],
+            runs["test"]["dcfp_planner"][longest],
+            runs["test"]["tuned_planner"][longest],
+        )
+        report["plots"].append(name)
+    split = "test" if data.test else "train"
+    sections = splits[split]
+    longest = int(np.argmax([s.steps for s in sections]))
+    plot_driving_dynamics(
+        files.path(DYNAMICS_PLOT),
+        sections[longest],
+        drives[split]["dcfp_planner"][longest],
+        drives[split]["tuned_planner"][longest],
+        split,
+        result.limits,
+    )
+    report["plots"].append(DYNAMICS_PLOT)
+    dynamics["plot"] = {
+        "file": DYNAMICS_PLOT,
+        "split": split,
+        "section": sections[longest].name,
+    }

@@ -1,6 +1,8 @@
 """What a tuning leaves behind: the params file, report.json's content, report.md."""
 
+import errno
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ from lat_sim.closed_loop.driving_dynamics import driving_dynamics, section_dynam
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.simulation import ClosedLoopResult, simulate_section
 from lat_sim.data.synthetic import random_sections
+from lat_sim.output_files import OutputFolderError
 from lat_tuner.backends.base import InProcessBackend
 from lat_tuner.data import TuningData, fingerprint
 from lat_tuner.paper_sets import paper_dcfp
@@ -27,6 +30,8 @@ from lat_tuner.report import (
 from lat_tuner.search import CMAESSettings, DESettings
 from lat_tuner.search.problem import scaled_like
 from lat_tuner.tune import TuneResult, tune
+
+from lat_tuner import report as report_module
 
 
 @pytest.fixture(scope="module")
@@ -261,3 +266,30 @@ def test_the_report_names_the_optimizer_and_its_evaluations(
     assert [g["evaluations"] for g in report["history"]] == [5, 10]
     text = (tmp_path / "cmaes" / "report.md").read_text()
     assert "cmaes: 2 generations, 10 candidate evaluations" in text
+
+
+def test_the_outputs_are_one_set_a_failure_leaves_the_old_one_byte_for_byte(
+    tmp_path: Path, tuned: tuple, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """tuned.yaml, the plots, report.json and report.md replace the last set together
+    (lat_sim.output_files.file_set): a full disk at report.md, the last file, leaves every
+    file of the set before as it was; a new set drops the old set's plots it lacks."""
+    result, data = tuned
+    first = write_outputs(tmp_path, result, data, plots=True)
+    (tmp_path / "checkpoint.npz").write_bytes(b"not the report's")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert len(first["plots"]) == 2 and set(first["plots"]) <= set(before)
+
+    def full_disk(path: Path, report: dict) -> None:
+        raise OutputFolderError(f"cannot write {path}: {os.strerror(errno.ENOSPC)}")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(report_module, "write_markdown", full_disk)
+        with pytest.raises(OSError, match=rf"^cannot write {tmp_path}/report\.md: No space"):
+            write_outputs(tmp_path, result, data._replace(test=[]), plots=True)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    again = write_outputs(tmp_path, result, data._replace(test=[]), plots=True)
+    assert again["plots"] == ["driving_dynamics.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["checkpoint.npz", "driving_dynamics.png", "report.json", "report.md", "tuned.yaml"]
+    )  # the old test-section plot went with its set; nothing staged is left

@@ -313,7 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         word, status = stop_status(stop)
         fail(
             PROG,
-            f"{word}; every file written is whole (each the old one or none), the last "
+            f"{word}; the report's files are one whole set (the old one or the new), the last "
             f"complete generation is in {args.out / FILE_NAME}: --resume continues",
             status,
         )
@@ -420,16 +420,17 @@ def run(
         word, status = stop_status(stop)
         fail(
             PROG,
-            f"tuning done but {word} while writing the report; each report file is the old "
-            f"one or none, the tuning is kept in {checkpoint}: --resume writes the report",
+            f"tuning done but {word} while writing the report; the report's files are the "
+            f"set before (or none), the tuning is kept in {checkpoint}: --resume writes "
+            "the report",
             status,
         )
     except (SimError, OSError) as err:
         fail(
             PROG,
-            f"tuning done but writing the report failed: {err}; each report file is the "
-            f"old one or none, the tuning is kept in {checkpoint}: free space or fix the "
-            "folder, then --resume writes the report",
+            f"tuning done but writing the report failed: {err}; the report's files are the "
+            f"set before (or none), the tuning is kept in {checkpoint}: free space or fix "
+            "the folder, then --resume writes the report",
         )
     print_table(report)
     if args.speed_bands:
