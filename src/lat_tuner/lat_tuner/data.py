@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -11,6 +12,7 @@ from lat_sim.closed_loop.section import PreparedSection, check_one_planner, load
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import RawDrive
 from lat_sim.data.prepare import PrepareOptions, prepare_drive, section_names
+from lat_sim.data.salvaged_bag import SalvagedBag, salvaged_bag
 from lat_sim.data.split import PAPER_TEST_FRACTION, split_sections
 from lat_sim.errors import SimError
 
@@ -26,45 +28,48 @@ class TuningData(NamedTuple):
     # no test set (report.json's small_split warning compares the split's share to it).
     test_fraction: float | None = None
     # What the user must hear about the data, {"kind", "message"} each (report.json
-    # ``warnings``): ``salvaged_bag``, a bag read only in part, with the time lost.
+    # ``warnings``): ``salvaged_bag``, a bag read only in part, with the time lost
+    # (read here, or recorded in the prepare.json of a folder prepared from it).
     warnings: tuple[dict[str, str], ...] = ()
 
 
 def salvage_warning(drive: RawDrive) -> dict[str, str] | None:
     """A ``salvaged_bag`` warning for a bag read only in part (truncated), with the time
     lost where the bag's metadata.yaml says how long it was; None for a whole bag."""
-    if not drive.truncated:
-        return None
-    stamps = drive.odometry.stamp_ns
-    read_s = (int(stamps[-1]) - int(stamps[0])) / 1e9 if len(stamps) else 0.0
-    recorded_s = _recorded_duration_s(drive.source)
-    if recorded_s is not None and recorded_s > read_s:
-        lost = (
-            f"read {read_s:.1f} s of its {recorded_s:.1f} s: {recorded_s - read_s:.1f} s "
-            f"({100 * (recorded_s - read_s) / recorded_s:.0f} %) lost"
-        )
-    else:
-        lost = (
-            f"read its first {read_s:.1f} s; the rest is lost (how long it was is not "
-            "recorded: no metadata.yaml)"
-        )
-    return {
-        "kind": "salvaged_bag",
-        "message": f"bag {drive.source} is truncated (salvaged): {lost}",
-    }
+    salvaged = salvaged_bag(drive)
+    return None if salvaged is None else _warning(salvaged)
 
 
-def _recorded_duration_s(bag: Path | None) -> float | None:
-    """The duration rosbag2's metadata.yaml gives for ``bag`` (None without one)."""
-    import yaml
+def _warning(salvaged: SalvagedBag) -> dict[str, str]:
+    return {"kind": "salvaged_bag", "message": salvaged.message()}
 
-    if bag is None or not (bag / "metadata.yaml").is_file():
-        return None
+
+def prepared_salvage_warnings(folder: Path) -> list[dict[str, str]]:
+    """The ``salvaged_bag`` warnings of a folder ``lat_sim prepare`` wrote: one per bag
+    its ``prepare.json`` records as truncated (``bags[].salvaged``), as if the bag were
+    read here. None without a prepare.json (sections saved otherwise), nor from a
+    prepare that did not record it (before ``salvaged``).
+
+    Raises:
+        TunerError: prepare.json cannot be read or is not what prepare writes.
+    """
+    path = folder / "prepare.json"
+    if not path.is_file():
+        return []
     try:
-        info = yaml.safe_load((bag / "metadata.yaml").read_text())
-        return int(info["rosbag2_bagfile_information"]["duration"]["nanoseconds"]) / 1e9
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
-        return None
+        summary = json.loads(path.read_text(encoding="utf-8"))
+        bags = summary.get("bags", []) if isinstance(summary, dict) else None
+        if not isinstance(bags, list):
+            raise ValueError("bags is not a list")
+        return [
+            _warning(SalvagedBag.from_json(str(bag["bag"]), bag["salvaged"]))
+            for bag in bags
+            if isinstance(bag, dict) and bag.get("salvaged") is not None
+        ]
+    except OSError as err:
+        raise TunerError(f"cannot read {path}: {err.strerror or err}") from err
+    except (ValueError, KeyError) as err:  # JSONDecodeError is a ValueError
+        raise TunerError(f"cannot read {path}: not a prepare summary ({err})") from err
 
 
 def _is_bag(path: Path) -> bool:
@@ -120,6 +125,7 @@ def load_tuning_data(
                 load_sections(given[0] / "test"),
                 str(given[0]),
                 "given",
+                warnings=tuple(prepared_salvage_warnings(given[0])),
             )
             # One tuned parameter file serves every section: one N, Ts and bounds.
             check_one_planner([*split_given.train, *split_given.test])
@@ -138,9 +144,9 @@ def load_tuning_data(
             else:
                 prepared.append(path)
         sections = load_sections(prepared) if prepared else []
+        warnings = [w for p in prepared if p.is_dir() for w in prepared_salvage_warnings(p)]
         # Names as `lat_sim prepare` gives them: same-named bags (va/drive, vb/drive)
         # are told apart by their folders, so none replaces another's sections.
-        warnings: list[dict[str, str]] = []
         for bag, stem in zip(bags, section_names(bags), strict=True):
             drive = read_raw_bag(bag)
             salvaged = salvage_warning(drive)
@@ -151,9 +157,7 @@ def load_tuning_data(
         fraction = PAPER_TEST_FRACTION if test_fraction is None else test_fraction
         source = ", ".join(map(str, given))
         if fraction == 0.0:  # no test set: a single section can be tuned too
-            return TuningData(
-                sections, [], source, "none (no test set)", 0.0, tuple(warnings)
-            )
+            return TuningData(sections, [], source, "none (no test set)", 0.0, tuple(warnings))
         split = split_sections(sections, fraction, seed)
     except SimError as err:
         raise TunerError(str(err)) from err

@@ -1,6 +1,8 @@
-"""Tuning data: given splits, splits made here, bags, and the data fingerprint."""
+"""Tuning data: given splits, splits made here, bags, and the data fingerprint; the
+salvaged-bag warning from bags and from folders prepared from them."""
 
 import dataclasses
+import json
 import re
 from pathlib import Path
 
@@ -189,3 +191,42 @@ def test_a_salvaged_bag_is_a_warning_with_the_time_lost(
         assert "how long it was is not recorded: no metadata.yaml" in warning["message"]
     whole = load_tuning_data([BAGS / "synthetic_highway"], test_fraction=0.0)
     assert whole.warnings == ()
+
+
+def _prepare(bags: list[Path], out: Path, *flags: str) -> Path:
+    from lat_sim.cli.prepare import main as prepare
+
+    assert prepare([*map(str, bags), "-o", str(out), *flags]) == 0
+    return out
+
+
+@pytest.mark.parametrize("keep_metadata", [True, False])
+def test_a_folder_prepared_from_a_salvaged_bag_carries_its_warning(
+    tmp_path: Path, keep_metadata: bool, capsys: pytest.CaptureFixture
+) -> None:
+    """tune --data FOLDER (and experiment) on a folder prepare made from a truncated bag
+    warn as if they had read the bag: prepare.json records what was lost per bag."""
+    bag = _truncated_bag(tmp_path, keep_metadata)
+    from_bag = load_tuning_data([bag], test_fraction=0.0).warnings
+    flat = _prepare([bag], tmp_path / "flat")
+    (entry,) = json.loads((flat / "prepare.json").read_text())["bags"]
+    assert entry["salvaged"]["read_s"] > 10.0
+    assert (entry["salvaged"]["lost_s"] is None) is not keep_metadata
+    assert load_tuning_data([flat], test_fraction=0.0).warnings == from_bag
+    split = _prepare([bag, BAGS / "synthetic_highway"], tmp_path / "split", "--split")
+    given = load_tuning_data([split])
+    assert given.split == "given" and given.warnings == from_bag
+    (warning,) = given.warnings
+    assert warning["kind"] == "salvaged_bag"
+    told = "of its 40.0 s: " if keep_metadata else "no metadata.yaml"  # the time lost
+    assert told in warning["message"]
+
+
+def test_a_folder_prepared_from_whole_bags_has_no_salvage_warning(tmp_path: Path) -> None:
+    split = _prepare([BAGS / "synthetic_highway"], tmp_path / "split", "--split")
+    (entry,) = json.loads((split / "prepare.json").read_text())["bags"]
+    assert entry["salvaged"] is None
+    assert load_tuning_data([split]).warnings == ()
+    (split / "prepare.json").write_text("{not json")
+    with pytest.raises(TunerError, match=r"prepare\.json: not a prepare summary"):
+        load_tuning_data([split])

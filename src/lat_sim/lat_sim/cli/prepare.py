@@ -24,7 +24,9 @@ stderr (one ``warning: skipped bag ...`` line each).
 models that could not be read, per reason), ``lane_time_lost_s`` (the time their loss
 cost) and ``extrapolation`` (the share of horizon points beyond the lane estimates'
 view, per section and overall, and the largest distance extrapolated,
-:mod:`lat_sim.data.extrapolation`); the printed summary gives the same.
+:mod:`lat_sim.data.extrapolation`); the printed summary gives the same. Per bag,
+``salvaged`` says how much of a truncated bag was read (``read_s``, ``recorded_s``,
+``lost_s``; null for a whole bag): tune and experiment warn about it from the folder.
 
 Exit status: 0 every bag prepared (or skipped with ``--skip-bad``); 1 a bag gave no
 section (nothing written; with ``--skip-bad``: every bag) or nothing could be written;
@@ -38,7 +40,7 @@ import json
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -51,6 +53,7 @@ from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import BagTopics
 from lat_sim.data.extrapolation import EXTRAPOLATED_SHARE, ExtrapolationSummary
 from lat_sim.data.prepare import PreparedDrive, PrepareOptions, prepare_drive, section_names
+from lat_sim.data.salvaged_bag import SalvagedBag, salvaged_bag
 from lat_sim.data.split import (
     PAPER_TEST_FRACTION,
     SectionDigest,
@@ -207,14 +210,7 @@ def _prepare_bags(
 
     for i, (bag, stem) in enumerate(zip(args.bags, stems, strict=True)):
         try:
-            # The drive is not named here: it is freed before the next bag is read.
-            prepared = prepare_drive(
-                read_raw_bag(bag, topics),
-                stem,
-                options,
-                lane_topic=topics.lane_model,
-                on_section=write,
-            )
+            prepared, salvaged = _prepare_bag(bag, topics, stem, options, write)
         except OutputFolderError:  # a write failed: not the bag's fault, never skipped
             raise
         except SimError as err:
@@ -244,10 +240,28 @@ def _prepare_bags(
                 "lane_models_read_in_part": prepared.lane_models_read_in_part,
                 "lane_time_lost_s": prepared.lane_time_lost_s,
                 "extrapolation": ExtrapolationSummary(prepared.extrapolation, []).as_dict(),
+                # A truncated bag read in part: what tune and experiment warn about when
+                # they load this folder (lat_sim.data.salvaged_bag); null for a whole bag.
+                "salvaged": None if salvaged is None else salvaged.as_json(),
             }
         )
         drives.append(prepared)
     return digests, reports, skipped, drives
+
+
+def _prepare_bag(
+    bag: Path,
+    topics: BagTopics,
+    stem: str,
+    options: PrepareOptions,
+    write: Callable[[PreparedSection], None],
+) -> tuple[PreparedDrive, SalvagedBag | None]:
+    """One bag prepared (its sections to ``write``), and what was lost of it if it is
+    truncated. The drive is local here: it is freed before the next bag is read."""
+    drive = read_raw_bag(bag, topics)
+    salvaged = salvaged_bag(drive)
+    prepared = prepare_drive(drive, stem, options, lane_topic=topics.lane_model, on_section=write)
+    return prepared, salvaged
 
 
 class _LaneTotals(NamedTuple):

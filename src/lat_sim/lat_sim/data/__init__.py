@@ -2,7 +2,8 @@
 
 Raw bags: ``bag_types`` (the values and the typestore), ``bag_checks`` (the
 raw-bag contract), ``bag_records`` (undecoded records per topic),
-``bag_reader``, ``bag_writer``, ``mcap_salvage`` (truncated MCAP files).
+``bag_reader``, ``bag_writer``, ``mcap_salvage`` (truncated MCAP files),
+``salvaged_bag`` (how much of a truncated bag was read: prepare.json, the warning).
 Drives: ``real_drives`` (the two real recordings in a local ENU frame),
 ``perception`` (the lane-estimate error model), ``drives`` (raw bags from
 synthetic roads and real drives), ``synthetic`` (seeded prepared sections).
