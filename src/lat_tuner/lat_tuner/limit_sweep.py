@@ -20,7 +20,7 @@ from typing import NamedTuple
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluators import evaluate
 from lat_sim.closed_loop.ride_limits import LIMIT_UNITS, RideLimit, parse_limit
-from lat_sim.output_files import atomic_write
+from lat_sim.output_files import atomic_write, atomic_write_text, file_set
 
 from lat_tuner.backends.base import InProcessBackend
 from lat_tuner.data import TuningData
@@ -147,12 +147,9 @@ def plot_sweep(path: Path, name: str, points: Sequence[SweepPoint]) -> None:
 
 
 def write_sweep(out: Path, set_name: str, name: str, points: Sequence[SweepPoint]) -> str:
-    """limit_sweep.md, limit_sweep.json and the plot in ``out``; returns the table."""
-    out.mkdir(parents=True, exist_ok=True)
+    """limit_sweep.md, limit_sweep.json and the plot in ``out``, put in place together
+    (a failure leaves the sweep before whole); returns the table."""
     table = sweep_markdown(name, points)
-    (out / "limit_sweep.md").write_text(
-        f"# Limit sweep: set {set_name} under {name}\n\n{table}\n\n![{PLOT}]({PLOT})\n"
-    )
     record = {
         "set": set_name,
         "limit": name,
@@ -160,6 +157,12 @@ def write_sweep(out: Path, set_name: str, name: str, points: Sequence[SweepPoint
         "points": [p._asdict() for p in points],
         "plot": PLOT,
     }
-    (out / "limit_sweep.json").write_text(json.dumps(record, indent=2) + "\n")
-    plot_sweep(out / PLOT, name, points)
+    with file_set(out, "limit_sweep") as files:
+        atomic_write_text(
+            files.path("limit_sweep.md"),
+            f"# Limit sweep: set {set_name} under {name}\n\n{table}\n\n![{PLOT}]({PLOT})\n",
+        )
+        atomic_write_text(files.path("limit_sweep.json"), json.dumps(record, indent=2) + "\n")
+        plot_sweep(files.path(PLOT), name, points)
+        files.commit()
     return table
