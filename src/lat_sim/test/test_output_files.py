@@ -278,8 +278,10 @@ def test_a_writer_killed_after_its_journal_is_rolled_forward_by_the_next(
 ) -> None:
     _write_set(tmp_path, OLD_SET)
     # The child imports the lat_sim under test (this worktree's or the installed one).
-    here = str(Path(output_files.__file__).parents[1])
-    path = os.pathsep.join([here, *filter(None, [os.environ.get("PYTHONPATH")])])
+    import lat_planner  # lat_sim's __init__ imports it
+
+    here = [str(Path(m.__file__).parents[1]) for m in (output_files, lat_planner)]
+    path = os.pathsep.join([*here, *filter(None, [os.environ.get("PYTHONPATH")])])
     killed = subprocess.run(
         [sys.executable, "-c", KILL_AFTER_JOURNAL, str(tmp_path)],
         env={**os.environ, "PYTHONPATH": path},
