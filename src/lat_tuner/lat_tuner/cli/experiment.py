@@ -50,7 +50,7 @@ from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.data.prepare import PrepareOptions
 from lat_sim.errors import SimError
-from lat_sim.output_files import OutputFolderError, atomic_write_text, folder_lock
+from lat_sim.output_files import OutputFolderError, atomic_write_text, file_set, folder_lock
 
 from lat_tuner import horizon_study
 from lat_tuner.backends.base import check_backend_options
@@ -198,12 +198,15 @@ def _study(parser: OneLineArgumentParser, args: argparse.Namespace) -> int:
             "cost_per_second": "J Ts / T: the stage cost summed times Ts, per second of data",
             "cells": [c.as_json() for c in cells],
         }
-        atomic_write_text(args.out / "horizon_study.json", json.dumps(summary, indent=2) + "\n")
-        atomic_write_text(
-            args.out / "horizon_study.md",
-            f"# Horizon and sample-time study (set {names[0]})\n\n{table}\n",
-        )
-        horizon_study.heat_map(cells, args.out / "horizon_study.png")
+        with file_set(args.out, "horizon_study") as files:  # the three together or none
+            text = json.dumps(summary, indent=2) + "\n"
+            atomic_write_text(files.path("horizon_study.json"), text)
+            atomic_write_text(
+                files.path("horizon_study.md"),
+                f"# Horizon and sample-time study (set {names[0]})\n\n{table}\n",
+            )
+            horizon_study.heat_map(cells, files.path("horizon_study.png"))
+            files.commit()
     except OutputFolderError as err:
         fail(PROG, f"study done but writing it failed: {err}")
     except OSError as err:
@@ -659,14 +662,16 @@ def _protocol(
         "summary": summary,
     }
     try:
-        atomic_write_text(args.out / "experiment.md", "# Experiment\n\n" + table + "\n")
-        atomic_write_text(args.out / "experiment.json", json.dumps(record, indent=2) + "\n")
+        with file_set(args.out, "experiment") as files:  # the table and the record together
+            atomic_write_text(files.path("experiment.md"), "# Experiment\n\n" + table + "\n")
+            atomic_write_text(files.path("experiment.json"), json.dumps(record, indent=2) + "\n")
+            files.commit()
     except OutputFolderError as err:
         fail(
             PROG,
-            f"experiment done but writing it failed: {err}; each file is the old one or "
-            "none, the tunings are kept: free space or fix the folder, then --resume "
-            "writes them",
+            f"experiment done but writing it failed: {err}; the old experiment.md and "
+            "experiment.json are as they were (or none), the tunings are kept: free space "
+            "or fix the folder, then --resume writes them",
         )
     print(table)
     return 0

@@ -391,6 +391,31 @@ def test_a_full_disk_at_the_end_keeps_the_old_outputs_and_resume_writes_them(
     assert experiment_cli.main(_args(prepared, out, resume="")) == 0
 
 
+def test_a_failure_at_the_second_file_keeps_both_old_files(
+    prepared: Path, tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """experiment.md and experiment.json are one set: the json failing after the md was
+    written leaves the old md too (not a new table beside an old record)."""
+    out = tmp_path / "o"
+    assert experiment_cli.main(_args(prepared, out)) == 0
+    old = {name: (out / name).read_bytes() for name in ("experiment.json", "experiment.md")}
+    real = experiment_cli.atomic_write_text
+
+    def json_fails(path: Path, text: str) -> None:
+        if Path(path).name == "experiment.json":  # as atomic_write_text says a full disk
+            from lat_sim.output_files import OutputFolderError
+
+            raise OutputFolderError(f"cannot write {path}: No space left on device")
+        real(path, text + "<!-- this run's -->\n")  # a resume's table is the same bytes
+
+    monkeypatch.setattr(experiment_cli, "atomic_write_text", json_fails)
+    capsys.readouterr()
+    code, err = _one_line_exit(capsys, _args(prepared, out, resume=""))
+    assert code == 1 and "No space left on device" in err, err
+    assert {name: (out / name).read_bytes() for name in old} == old
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
 @pytest.fixture(scope="module")
 def many_short(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """20 short sections in one folder: enough for split seeds to draw different splits
