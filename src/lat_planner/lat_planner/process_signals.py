@@ -92,6 +92,21 @@ class StopSignals:
         return self
 
 
+def _stop_in_chain(err: BaseException) -> BaseException | None:
+    """The KeyboardInterrupt or :class:`TerminatedError` behind ``err``, if any. A
+    C extension that a signal interrupts while it initialises turns the handler's
+    exception into its own (seen: scipy's HiGHS module, ``ImportError: initialization
+    failed`` caused by TerminatedError), so the cause chain is searched too."""
+    seen: set[int] = set()
+    current: BaseException | None = err
+    while current is not None and id(current) not in seen:
+        if isinstance(current, (KeyboardInterrupt, TerminatedError)):
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
+
+
 def launch(target: str, prog: str, *, status_on_stop: int | None = None) -> int:
     """Run ``target`` (``"package.module:function"``, a main taking no arguments) as the
     executable ``prog``, with SIGINT and SIGTERM raising from the first moment on (while
@@ -103,7 +118,10 @@ def launch(target: str, prog: str, *, status_on_stop: int | None = None) -> int:
         try:
             main = getattr(importlib.import_module(module), function)
             return int(main())
-        except (KeyboardInterrupt, TerminatedError) as stop:
+        except BaseException as err:
+            stop = _stop_in_chain(err)
+            if stop is None:  # SystemExit, a fault: as they are
+                raise
             if status_on_stop is not None:  # a stop is this one's normal end: no line
                 return status_on_stop
             word, status = stop_status(stop)

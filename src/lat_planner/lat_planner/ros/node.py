@@ -56,6 +56,12 @@ iterations, the sources and ``cycle_time_s``, the whole cycle); ``/diagnostics``
 gets a summary about once a second, named after the node's fully qualified name
 (levels: :mod:`lat_planner.cycle_diagnostics`).
 
+A lane estimate that the lane reader cannot read at the vehicle's pose (it turns back,
+its points are out of order, no foot: ``LaneGeometryError``) the first time a cycle
+uses it is dropped, as ``prepare`` drops it, and the cycle plans with the lane estimate
+the last plan used, if that is still within ``max_lane_age`` (the status says
+``dropped_lane``); one that planned before and fails later skips that cycle.
+
 Bad input of any kind (bytes that do not decode, NaN, a wrong horizon, a lane that
 cannot be read or has more than ``max_lane_points`` poses) or a QP that is not
 solved: no plan for that cycle, a status naming topic, stamp and reason, a throttled
@@ -102,6 +108,7 @@ from lat_planner.frenet_state import (
     planning_problem,
     vehicle_on_lane,
 )
+from lat_planner.lane_geometry import LaneGeometryError
 from lat_planner.mpc import Plan
 from lat_planner.planner_parameters import (
     PARAMETER_SPECS,
@@ -353,6 +360,7 @@ class PlannerNode(LifecycleNode):
         self._odom_frames: tuple[str, str] = ("", "")  # header.frame_id, child_frame_id
         self._newest: dict[str, Any] = {}  # topic name -> decoded value (timer mode)
         self._lane_in_odom: tuple[LaneEstimate, Any] | None = None  # a moved lane, kept
+        self._planned_lane: LaneEstimate | None = None  # the lane estimate of the last plan
         self._window = CycleWindow(self._now_ns())
         # Inputs decoded and outputs serialized with rosbags (lat_planner.ros.topics):
         # bytes both ways, no rclpy message objects on the planning path.
@@ -447,6 +455,7 @@ class PlannerNode(LifecycleNode):
         self._newest.clear()
         self._previous = None
         self._lane_in_odom = None
+        self._planned_lane = None
         self._history = OdometryHistory(self._startup["odom_history"])
 
     def _warm_up(self) -> None:
@@ -615,7 +624,10 @@ class PlannerNode(LifecycleNode):
 
     # -- lock-step planning cycle ------------------------------------------------
 
-    def _cycle(self, stamp_ns: int, slot: _Pending, started: float) -> None:
+    def _cycle(
+        self, stamp_ns: int, slot: _Pending, started: float, dropped: list[str] | None = None
+    ) -> None:
+        """``dropped``: the lane estimates this cycle dropped so far (module docstring)."""
         parameters, cfp = self._active  # this cycle's parameters, whatever is set meanwhile
         lane = self._lane_for(stamp_ns)
         if lane is None or stamp_ns - lane.stamp_ns > self._max_lane_age_ns:
@@ -669,6 +681,16 @@ class PlannerNode(LifecycleNode):
                 on_lane=on_lane,
             )
             plan = self._solve(step.problem, cfp)
+        except LaneGeometryError as err:
+            if self._planned_with(lane):
+                self._report_failure(
+                    stamp_ns, "bad_input", f"stamp {stamp_text(stamp_ns)}: {err}; no plan", started
+                )
+                return
+            # never planned with: dropped (prepare's rule), the one before it plans
+            self._lanes = [x for x in self._lanes if x is not lane]
+            self._cycle(stamp_ns, slot, started, [*(dropped or []), self._dropped(lane, err)])
+            return
         except QPSolveError as err:
             self._report_failure(
                 stamp_ns, "qp_failed", f"stamp {stamp_text(stamp_ns)}: {err}; no plan", started
@@ -681,8 +703,20 @@ class PlannerNode(LifecycleNode):
             return
         self._publish_plan(
             stamp_ns, parameters, step, plan_msg, plan, odom_frame, lane, started,
-            LONGITUDINAL_PLAN.name, LANE_IN_ODOM, [],
+            LONGITUDINAL_PLAN.name, LANE_IN_ODOM, _dropped_values(dropped),
         )  # fmt: skip
+
+    def _planned_with(self, lane: LaneEstimate) -> bool:
+        """Whether the last plan used this lane estimate (its stamp: the lock-step replay
+        may send the same estimate again)."""
+        planned = self._planned_lane
+        return planned is not None and planned.stamp_ns == lane.stamp_ns
+
+    def _dropped(self, lane: LaneEstimate, err: LaneGeometryError) -> str:
+        """Warn that ``lane`` is dropped; the status value naming it."""
+        where = f"{self._topic_name(LANE_MODEL)} at stamp {stamp_text(lane.stamp_ns)}"
+        self._warn(f"{where} cannot be read ({err.reason}: {err}); dropped")
+        return f"{stamp_text(lane.stamp_ns)} ({err.reason})"
 
     def _publish_plan(
         self,
@@ -701,6 +735,7 @@ class PlannerNode(LifecycleNode):
         self._previous = PreviousPlan(
             stamp_ns, parameters.sample_time, plan.states[:, 3].copy(), plan.inputs.copy()
         )
+        self._planned_lane = lane
         self._trajectory_pub.publish(
             self._writer.trajectory(stamp_ns, plan.states, plan.inputs, parameters.sample_time)
         )
@@ -840,7 +875,12 @@ class PlannerNode(LifecycleNode):
         return lane, points, LANE_MOVED
 
     def _plan_at(
-        self, now_ns: int, parameters: PlannerParameters, cfp: PlannerWeights, started: float
+        self,
+        now_ns: int,
+        parameters: PlannerParameters,
+        cfp: PlannerWeights,
+        started: float,
+        dropped: list[str] | None = None,
     ) -> None:
         odom = self._required_fresh(
             self._history.newest, ODOM, "odom", now_ns, self._max_odom_age_ns
@@ -864,10 +904,20 @@ class PlannerNode(LifecycleNode):
         kappa_ddot = self._previous.curvature_accel_at(odom.stamp_ns) if self._previous else 0.0
         advanced = advance_motion(odom, kappa_dot, kappa_ddot, now_ns)
         motion: VehicleMotion = advanced.motion
-        step = planning_problem(
-            motion, lane_points, profile, advanced.curvature_rate, source, ts,
-            parameters.u_min, parameters.u_max,
-        )  # fmt: skip
+        try:
+            step = planning_problem(
+                motion, lane_points, profile, advanced.curvature_rate, source, ts,
+                parameters.u_min, parameters.u_max,
+            )  # fmt: skip
+        except LaneGeometryError as err:
+            fallback = self._planned_lane
+            if self._planned_with(lane) or fallback is None:
+                raise
+            # never planned with: dropped (prepare's rule), the last plan's lane plans
+            self._newest[LANE_MODEL.name] = fallback
+            note = self._dropped(lane, err)
+            self._plan_at(now_ns, parameters, cfp, started, [*(dropped or []), note])
+            return
         plan = self._solve(step.problem, cfp)
         self._publish_plan(
             now_ns, parameters, step, profile, plan, self._odom_frames[0], lane, started,
@@ -876,6 +926,7 @@ class PlannerNode(LifecycleNode):
                 ("speed_source", speed_source),
                 ("lane_source", lane_source),
                 ("odom_stamp", stamp_text(odom.stamp_ns)),
+                *_dropped_values(dropped),
             ],
         )  # fmt: skip
 
@@ -926,6 +977,11 @@ class PlannerNode(LifecycleNode):
         self._diagnostics_pub.publish(
             self._writer.diagnostics(now_ns, int(level), self._status_name, message, values)
         )
+
+
+def _dropped_values(dropped: list[str] | None) -> list[tuple[str, str]]:
+    """The cycle status's ``dropped_lane`` value: the lane estimates a cycle dropped."""
+    return [("dropped_lane", ", ".join(dropped))] if dropped else []
 
 
 def _stamp_or_zero(msg: Any) -> int:

@@ -632,8 +632,8 @@ def test_a_speed_schedule_set_live_plans_with_each_steps_speed(
 def test_a_signal_while_the_node_starts_is_a_quiet_stop(session_domain_id: int) -> None:
     """SIGTERM while the node creates its subscriptions: rclpy's handler shuts the
     context down and the rest of the start-up fails; that is a stop (exit 0), not a
-    traceback (13 of 30 such starts printed one before). Before rclpy is up, SIGTERM
-    still kills the process (-15)."""
+    traceback (13 of 30 such starts printed one before). Before rclpy is up (the
+    imports), the entry point's handler makes it the same quiet exit 0."""
     import signal
     import time
 
@@ -654,7 +654,7 @@ def test_a_signal_while_the_node_starts_is_a_quiet_stop(session_domain_id: int) 
         outcomes.append((process.returncode, err))
     for code, err in outcomes:
         assert "Traceback" not in err, err
-        assert code in (0, -signal.SIGTERM), err
+        assert code == 0, err
 
 
 def test_lifecycle_transitions_through_the_standard_services(

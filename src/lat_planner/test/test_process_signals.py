@@ -1,0 +1,90 @@
+"""lat_planner.process_signals: how a stop becomes one line and an exit status."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import pytest
+from lat_planner.process_signals import (
+    StopSignals,
+    TerminatedError,
+    launch,
+    sigterm_raises,
+    stop_status,
+)
+
+COMMANDS = """
+from lat_planner.process_signals import TerminatedError
+
+def interrupted():
+    raise KeyboardInterrupt
+
+def terminated_inside_an_import():  # what a C extension makes of it while it loads
+    try:
+        raise TerminatedError
+    except TerminatedError as err:
+        raise ImportError("initialization failed") from err
+
+def fault():
+    raise ValueError("a fault is not a stop")
+
+def bad_argument():
+    raise SystemExit(2)
+
+def done():
+    return 0
+"""
+
+
+@pytest.fixture
+def commands(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    (tmp_path / "signal_commands.py").write_text(COMMANDS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return "signal_commands"
+
+
+def test_a_stop_is_one_line_and_its_status(commands: str, capsys: pytest.CaptureFixture) -> None:
+    assert launch(f"{commands}:interrupted", "lat_sim prepare") == 130
+    assert capsys.readouterr().err == "lat_sim prepare: error: interrupted\n"
+    assert launch(f"{commands}:terminated_inside_an_import", "lat_tuner tune") == 143
+    assert capsys.readouterr().err == "lat_tuner tune: error: terminated\n"
+
+
+def test_the_planner_stops_silently_with_0(commands: str, capsys: pytest.CaptureFixture) -> None:
+    assert launch(f"{commands}:interrupted", "planner", status_on_stop=0) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_faults_and_exits_pass_through(commands: str) -> None:
+    with pytest.raises(ValueError, match="not a stop"):
+        launch(f"{commands}:fault", "x")
+    with pytest.raises(SystemExit) as exit_info:
+        launch(f"{commands}:bad_argument", "x")
+    assert exit_info.value.code == 2
+    assert launch(f"{commands}:done", "x") == 0
+
+
+def test_sigterm_raises_inside_and_the_old_handler_comes_back() -> None:
+    before = signal.getsignal(signal.SIGTERM)
+    with sigterm_raises(), pytest.raises(TerminatedError):
+        signal.raise_signal(signal.SIGTERM)
+    assert signal.getsignal(signal.SIGTERM) is before
+    assert stop_status(TerminatedError()) == ("terminated", 143)
+    assert stop_status(KeyboardInterrupt()) == ("interrupted", 130)
+
+
+def test_stop_signals_raise_until_quiet_then_only_note() -> None:
+    saved = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    try:
+        stops = StopSignals().install()
+        with pytest.raises(TerminatedError):
+            signal.raise_signal(signal.SIGTERM)
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+        stops.quiet = True
+        signal.raise_signal(signal.SIGTERM)  # noted, nothing raised
+        assert stops.received == signal.SIGTERM
+    finally:
+        signal.signal(signal.SIGINT, saved[0])
+        signal.signal(signal.SIGTERM, saved[1])
