@@ -15,6 +15,7 @@ library: it lives in the lowest package so that all three share it.
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -97,6 +98,8 @@ def _stop_in_chain(err: BaseException) -> BaseException | None:
     C extension that a signal interrupts while it initialises turns the handler's
     exception into its own (seen: scipy's HiGHS module, ``ImportError: initialization
     failed`` caused by TerminatedError), so the cause chain is searched too."""
+    if isinstance(err, SystemExit):  # a command's own line on a stop is already out
+        return None
     seen: set[int] = set()
     current: BaseException | None = err
     while current is not None and id(current) not in seen:
@@ -107,17 +110,37 @@ def _stop_in_chain(err: BaseException) -> BaseException | None:
     return None
 
 
-def launch(target: str, prog: str, *, status_on_stop: int | None = None) -> int:
+def _finish_on_signal(code: int) -> None:
+    """From now on SIGINT and SIGTERM end the process at once with ``code``: the command
+    is done and its outputs are in place, so a signal during the interpreter's teardown
+    (numba, Dask and rclpy take up to half a second) must not turn a finished run into
+    a silent death by signal."""
+
+    def finish(signum: int, frame: object) -> None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, finish)
+        signal.signal(signal.SIGTERM, finish)
+
+
+def launch(
+    target: str, prog: str, *, status_on_stop: int | None = None, executable: bool = False
+) -> int:
     """Run ``target`` (``"package.module:function"``, a main taking no arguments) as the
     executable ``prog``, with SIGINT and SIGTERM raising from the first moment on (while
     the module is imported too). A stop that the command's own main did not turn into
-    its line ends here as ``prog: interrupted`` or ``prog: terminated`` with 130 or 143
-    (``status_on_stop``, the planner's 0, says nothing)."""
+    its line ends here as ``PROG: error: interrupted`` or ``... terminated``, 130 or 143
+    (``status_on_stop``, the planner's 0, says nothing). ``executable``: the process
+    ends after this (a console script), so a signal after ``main`` returned ends it with
+    ``main``'s status (:func:`_finish_on_signal`)."""
     module, _, function = target.partition(":")
     with sigterm_raises():
         try:
             main = getattr(importlib.import_module(module), function)
-            return int(main())
+            code = int(main())
         except BaseException as err:
             stop = _stop_in_chain(err)
             if stop is None:  # SystemExit, a fault: as they are
@@ -127,3 +150,6 @@ def launch(target: str, prog: str, *, status_on_stop: int | None = None) -> int:
             word, status = stop_status(stop)
             sys.stderr.write(f"{prog}: error: {word}\n")  # the form of every other one-line error
             return status
+    if executable:  # the console script: what follows is the process's exit
+        _finish_on_signal(code)
+    return code

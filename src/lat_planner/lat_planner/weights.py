@@ -227,9 +227,7 @@ class SpeedScheduledCFP:
     def at_speed(self, speed_mps: float) -> CostFunctionParameters:
         """The constant CFP of one speed."""
         w = self.state_weights_at(np.array([speed_mps]))[0]
-        return CostFunctionParameters.from_weights(
-            [*w, self.w_curvature_accel], decay=self.decay
-        )
+        return CostFunctionParameters.from_weights([*w, self.w_curvature_accel], decay=self.decay)
 
 
 PlannerWeights = CostFunctionParameters | SpeedScheduledCFP

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import sys
 from pathlib import Path
 
 import pytest
@@ -34,6 +35,14 @@ def bad_argument():
 
 def done():
     return 0
+
+def stopped_with_its_own_line():  # a command's except clause: its line, then its exit
+    try:
+        raise TerminatedError
+    except TerminatedError:
+        import sys
+        sys.stderr.write("x: error: terminated; what was kept\\n")
+        raise SystemExit(143)
 """
 
 
@@ -49,6 +58,15 @@ def test_a_stop_is_one_line_and_its_status(commands: str, capsys: pytest.Capture
     assert capsys.readouterr().err == "lat_sim prepare: error: interrupted\n"
     assert launch(f"{commands}:terminated_inside_an_import", "lat_tuner tune") == 143
     assert capsys.readouterr().err == "lat_tuner tune: error: terminated\n"
+
+
+def test_a_commands_own_stop_line_is_the_only_one(
+    commands: str, capsys: pytest.CaptureFixture
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        launch(f"{commands}:stopped_with_its_own_line", "x")
+    assert exit_info.value.code == 143
+    assert capsys.readouterr().err == "x: error: terminated; what was kept\n"
 
 
 def test_the_planner_stops_silently_with_0(commands: str, capsys: pytest.CaptureFixture) -> None:
@@ -88,3 +106,31 @@ def test_stop_signals_raise_until_quiet_then_only_note() -> None:
     finally:
         signal.signal(signal.SIGINT, saved[0])
         signal.signal(signal.SIGTERM, saved[1])
+
+
+TEARDOWN = """
+import sys, time
+from lat_planner.process_signals import launch
+code = launch("signal_commands:done", "x", executable=True)
+print("done", flush=True)
+time.sleep(30)  # the interpreter's teardown, made long
+sys.exit(code + 5)
+"""
+
+
+def test_a_signal_after_the_work_ends_it_with_the_works_status(commands: str) -> None:
+    """Signalled after main returned (outputs in place), the process exits at once with
+    main's status: not a silent death by signal, not the teardown's own code."""
+    import os
+    import subprocess
+    import time
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    process = subprocess.Popen(
+        [sys.executable, "-c", TEARDOWN], stdout=subprocess.PIPE, text=True, env=env
+    )
+    assert process.stdout is not None and process.stdout.readline() == "done\n"
+    sent = time.monotonic()
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=10) == 0
+    assert time.monotonic() - sent < 2.0

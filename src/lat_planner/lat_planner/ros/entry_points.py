@@ -7,4 +7,4 @@ from lat_planner.process_signals import launch
 
 
 def planner() -> int:
-    return launch("lat_planner.ros.node:main", "planner", status_on_stop=0)
+    return launch("lat_planner.ros.node:main", "planner", status_on_stop=0, executable=True)

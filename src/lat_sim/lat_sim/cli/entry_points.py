@@ -8,36 +8,36 @@ from lat_planner.process_signals import launch
 
 
 def lat_sim() -> int:
-    return launch("lat_sim.cli.main:main", "lat_sim")
+    return launch("lat_sim.cli.main:main", "lat_sim", executable=True)
 
 
 def evaluate() -> int:
-    return launch("lat_sim.cli.evaluate:main", "lat_sim evaluate")
+    return launch("lat_sim.cli.evaluate:main", "lat_sim evaluate", executable=True)
 
 
 def make_bag() -> int:
-    return launch("lat_sim.cli.make_bag:main", "lat_sim make_bag")
+    return launch("lat_sim.cli.make_bag:main", "lat_sim make_bag", executable=True)
 
 
 def make_dataset() -> int:
-    return launch("lat_sim.cli.make_dataset:main", "lat_sim make_dataset")
+    return launch("lat_sim.cli.make_dataset:main", "lat_sim make_dataset", executable=True)
 
 
 def play() -> int:
-    return launch("lat_sim.cli.play:main", "lat_sim play")
+    return launch("lat_sim.cli.play:main", "lat_sim play", executable=True)
 
 
 def prepare() -> int:
-    return launch("lat_sim.cli.prepare:main", "lat_sim prepare")
+    return launch("lat_sim.cli.prepare:main", "lat_sim prepare", executable=True)
 
 
 def replay() -> int:
-    return launch("lat_sim.cli.replay:main", "lat_sim replay")
+    return launch("lat_sim.cli.replay:main", "lat_sim replay", executable=True)
 
 
 def sim() -> int:
-    return launch("lat_sim.cli.replay:sim_main", "lat_sim sim")
+    return launch("lat_sim.cli.replay:sim_main", "lat_sim sim", executable=True)
 
 
 def synthesize() -> int:
-    return launch("lat_sim.cli.synthesize:main", "lat_sim synthesize")
+    return launch("lat_sim.cli.synthesize:main", "lat_sim synthesize", executable=True)

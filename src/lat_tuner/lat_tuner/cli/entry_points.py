@@ -8,16 +8,16 @@ from lat_planner.process_signals import launch
 
 
 def tune() -> int:
-    return launch("lat_tuner.cli.tune:main", "lat_tuner tune")
+    return launch("lat_tuner.cli.tune:main", "lat_tuner tune", executable=True)
 
 
 def experiment() -> int:
-    return launch("lat_tuner.cli.experiment:main", "lat_tuner experiment")
+    return launch("lat_tuner.cli.experiment:main", "lat_tuner experiment", executable=True)
 
 
 def neutral() -> int:
-    return launch("lat_tuner.cli.neutral:main", "lat_tuner neutral")
+    return launch("lat_tuner.cli.neutral:main", "lat_tuner neutral", executable=True)
 
 
 def bench() -> int:
-    return launch("lat_tuner.bench.tuning:main", "lat_tuner bench")
+    return launch("lat_tuner.bench.tuning:main", "lat_tuner bench", executable=True)
