@@ -67,6 +67,8 @@ def _write_recording(prog: str, recorder: Any, record: Path | None) -> str:
     there; the clause for a stop's line (``"; 812 messages (40.1 s) recorded in X"``)."""
     if recorder is None or record is None:
         return ""
+    if not recorder.messages:  # stopped before the first step: no empty bag
+        return f"; nothing recorded, {record} not written"
     with folder_lock(record, prog), staged_folder(record, make=False) as staging:
         recorder.write(staging.path)
         staging.commit()

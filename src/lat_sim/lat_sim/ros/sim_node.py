@@ -270,6 +270,7 @@ class SimNode(Node):
         self._lane_cache_bytes = 0
         self._published_lane: tuple[str, int] | None = None
         self.recorder = Recorder() if record else None
+        self._bag_time_ns: int | None = None  # the newest step's stamp (a cycle status's)
         self.cancel = threading.Event()
 
     def _on_raw_trajectory(self, data: bytes) -> None:
@@ -288,6 +289,7 @@ class SimNode(Node):
             if status.name == self.planner_name:
                 stamp_ns = stamp_to_ns(msg.header.stamp)
                 self._statuses[stamp_ns] = status
+                self._bag_time_ns = stamp_ns
                 if self.recorder is not None:
                     self.recorder.add_serialized(
                         self.status_topic, DIAGNOSTICS_MSGTYPE, stamp_ns, data
@@ -299,8 +301,12 @@ class SimNode(Node):
         except Exception:
             return
         if self.recorder is not None and any(s.name == self.planner_name for s in msg.status):
-            stamp_ns = stamp_to_ns(msg.header.stamp)
-            self.recorder.add_serialized(DIAGNOSTICS.name, DIAGNOSTICS.type_name, stamp_ns, data)
+            # Logged at the replay's time (the newest step's stamp), not at its header's
+            # (the planner's own clock, wall time in a replay): a bag on one time line.
+            if self._bag_time_ns is not None:
+                self.recorder.add_serialized(
+                    DIAGNOSTICS.name, DIAGNOSTICS.type_name, self._bag_time_ns, data
+                )
 
     def spin_once(self, timeout_s: float) -> None:
         self._spinner.spin_once(timeout_sec=timeout_s)

@@ -129,6 +129,10 @@ def test_record_writes_inputs_outputs_diagnostics_and_tf(recorded: Path) -> None
     for _, msg in messages[f"{NAMESPACE}/longitudinal_plan"]:
         assert list(msg.joint_names) == ["arc_length"] and len(msg.points) == 31
     odometry = {stamp(msg): msg for _, msg in messages[f"{NAMESPACE}/odom"]}
+    # one time line: every message is logged within the drive's span (the planner's
+    # summaries, stamped by its own clock, at the replay's time)
+    first, last = min(odometry), max(odometry)
+    assert all(first <= t <= last for topic in messages for t, _ in messages[topic])
     assert all(msg.header.frame_id == "odom" for msg in odometry.values())
     for timestamp, msg in messages["/tf"]:
         (transform,) = msg.transforms
