@@ -73,6 +73,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
             args.timeout,
             args.rate,
             args.max_steps,
+            lambda message: sys.stderr.write(f"{prog}: warning: {message}\n"),
         )
     if args.json:
         print(json.dumps(result.as_json()))

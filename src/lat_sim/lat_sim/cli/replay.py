@@ -108,7 +108,9 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     from lat_sim.ros import sim_node
 
     try:
-        sections = load_drive_sections(args.bags)
+        sections = load_drive_sections(
+            args.bags, lambda message: sys.stderr.write(f"{prog}: warning: {message}\n")
+        )
         check_one_planner(sections)  # one planner node serves them all
         sim_node.planner_parameters_for(sections)
     except SimError as err:

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_records import read_topic_records
 from lat_sim.data.bag_types import DEFAULT_TOPICS, BagTopics, RawDrive
+from lat_sim.data.salvaged_bag import salvaged_bag
 from lat_sim.ros.sim_node import (
     OUTPUTS,
     ReplayError,
@@ -92,6 +93,7 @@ class PlayNode(SimNode):
         timeout_s: float = 5.0,
         rate: float | None = None,
         max_steps: int | None = None,
+        warn: Callable[[str], object] | None = None,
     ) -> PlayResult:
         waits = self.get_planner_parameters(["wait_for_accel"], timeout_s)["wait_for_accel"]
         if waits:  # it would wait for every step's accel, which no raw bag carries
@@ -100,6 +102,9 @@ class PlayNode(SimNode):
                 f"carries no {ACCEL.name}: restart it with -p wait_for_accel:=false"
             )
         drive = read_raw_bag(bag, topics)
+        salvaged = salvaged_bag(drive)
+        if salvaged is not None and warn is not None:  # what is played is not the whole bag
+            warn(salvaged.message())
         records = read_topic_records(Path(bag), [topics.odometry, topics.lane_model])
         odom_bytes = [data for _, data in records.messages[topics.odometry]]
         lane_bytes = [data for _, data in records.messages[topics.lane_model]]

@@ -62,3 +62,19 @@ def test_bags_with_the_same_name_get_names_of_their_folders_too(tmp_path: Path, 
     names = [s.name for s in loaded]
     assert len(set(names)) == len(names)
     assert {n.rsplit("_", 1)[0] for n in names} == {"va_drive", "vb_drive", "drive4"}
+
+
+def test_a_truncated_bag_is_told_with_the_time_lost(tmp_path: Path, bag: Path) -> None:
+    """replay and play say so on stderr through ``warn``; a whole bag says nothing."""
+    from ..bag_samples import truncate
+
+    told: list[str] = []
+    load_drive_sections([bag], told.append)
+    assert told == []
+    cut = tmp_path / "cut"
+    shutil.copytree(bag, cut)
+    (mcap,) = cut.glob("*.mcap")
+    truncate(mcap, 0.7)
+    sections = load_drive_sections([cut], told.append)
+    assert sections and len(told) == 1
+    assert told[0].startswith(f"bag {cut} is truncated (salvaged): read ") and "lost" in told[0]
