@@ -79,6 +79,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import fields
+from pathlib import Path
 from typing import Any, NoReturn, Protocol, TypeVar
 
 import numpy as np
@@ -110,6 +111,7 @@ from lat_planner.frenet_state import (
 )
 from lat_planner.lane_geometry import LaneGeometryError
 from lat_planner.mpc import Plan
+from lat_planner.params_files import check_params_files, files_defining, params_files
 from lat_planner.planner_parameters import (
     PARAMETER_SPECS,
     STARTUP_SPECS,
@@ -303,7 +305,9 @@ class PlannerNode(LifecycleNode):
     """Plans at every complete set of inputs (lockstep) or every Ts (timer); parameters
     swap whole between cycles."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, params_files: Sequence[Path] = (), **kwargs: Any) -> None:
+        """``params_files``: the ``--params-file`` files of its command line, checked to
+        hold a section for this node and named where an unknown parameter is set."""
         super().__init__(NODE_NAME, **kwargs)
         defaults = PlannerParameters().as_dict()
         for name in ("u_min", "u_max"):
@@ -314,11 +318,17 @@ class PlannerNode(LifecycleNode):
             self.declare_parameter(f.name, defaults[f.name], _descriptor(f.name))
         for f in fields(StartupParameters):
             self.declare_parameter(f.name, f.default, _startup_descriptor(f.name))
+        check_params_files(params_files, self.get_fully_qualified_name())
         unknown = sorted(set(self._parameter_overrides) - set(self._parameters) - RCLPY_PARAMETERS)
         if unknown:
+            defined = files_defining(params_files, unknown)
+            where = ", ".join(
+                f"{name} (in {defined[name]})" if name in defined else f"{name} (from -p)"
+                for name in unknown
+            )
             raise ParameterError(
-                f"unknown parameter(s) {', '.join(unknown)} (from -p or the params file); "
-                "`planner --ros-args --help` and config/planner.yaml list the known ones"
+                f"unknown parameter(s) {where}; `planner --ros-args --help` and "
+                "config/planner.yaml list the known ones"
             )
         for name in STATE_WEIGHT_NAMES:
             reason = _weight_type_error(self.get_parameter(name))
@@ -1074,7 +1084,7 @@ def _run_node(argv: list[str], executor_name: str, stops: StopSignals) -> int:
     except Exception as err:
         return _fail(f"cannot start: {err}")
     try:
-        node = PlannerNode()
+        node = PlannerNode(params_files=params_files(argv))
     except (ParameterError, rclpy.exceptions.ParameterException, ValueError) as err:
         rclpy.try_shutdown()
         return _fail(str(err))

@@ -91,6 +91,45 @@ def test_planner_rejects_a_bad_params_file_with_one_line(
     assert "decay out of range" in result.stderr and "Traceback" not in result.stderr
 
 
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        # a typo in a parameter: named with the file it is in
+        ("/**:\n  ros__parameters:\n    w_heding: 5.0\n", "unknown parameter(s) w_heding (in "),
+        # a typo in the node's key: rcl would ignore the whole file in silence
+        (
+            "/**/lat_planer:\n  ros__parameters:\n    w_heading: 5.0\n",
+            "has no section for this node /typo/lat_planner (its keys: /**/lat_planer)",
+        ),
+    ],
+    ids=["parameter", "node_key"],
+)
+def test_a_typo_in_a_params_file_is_one_line_naming_the_file(
+    text: str, message: str, tmp_path: Path, session_domain_id: int
+) -> None:
+    from lat_planner.ros.launch import installed_executable
+
+    typo = tmp_path / "typo.yaml"
+    typo.write_text(text)
+    result = subprocess.run(
+        [
+            str(installed_executable()),
+            "--ros-args",
+            "-r",
+            "__ns:=/typo",
+            "--params-file",
+            str(typo),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "ROS_DOMAIN_ID": str(session_domain_id + 101)},
+    )
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and str(typo) in lines[0], result.stderr
+
+
 def test_live_swap_applies_whole_from_the_next_cycle(sim: object, comma_section: object) -> None:
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
@@ -449,7 +488,7 @@ def test_start_up_settings_cannot_change_while_running(sim: object) -> None:
     [
         (["--ros-args", "-p", "qp_solver:=cplex"], "qp_solver must be one of osqp, riccati"),
         (["--ros-args", "--params-file", "/nonexistent.yaml"], "error"),
-        (["--ros-args", "-p", "w_heding:=1.0"], "unknown parameter(s) w_heding"),
+        (["--ros-args", "-p", "w_heding:=1.0"], "unknown parameter(s) w_heding (from -p)"),
         (["--ros-args", "-p", "cycle_mode:=fast"], "cycle_mode must be one of lockstep, timer"),
         (["--ros-args", "-p", "max_lane_points:=1"], "max_lane_points"),
         (["--ros-args", "-p", "max_odom_age:=-1.0"], "max_odom_age"),
