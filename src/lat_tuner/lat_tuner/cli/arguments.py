@@ -14,6 +14,7 @@ from pathlib import Path
 
 from lat_planner.errors import ParameterError
 from lat_planner.weights import DesiredCostFunctionParameters
+from lat_sim.cli.arguments import fail
 from lat_sim.closed_loop.ride_limits import LIMIT_NAMES, RideLimit, check_limits, parse_limit
 from lat_sim.output_files import OutputFolderError, probe_output
 
@@ -248,11 +249,12 @@ def objective_limits(args: argparse.Namespace) -> tuple[RideLimit, ...]:
 def check_out_folder(parser: argparse.ArgumentParser, out: Path) -> None:
     """Before anything is evaluated: --out is a folder that can be written (or made): a
     file written and removed there (a full disk, no permission, a path under /proc)."""
+    # exit 1, as every writer's "cannot write" (not 2: the argument is well formed)
     if out.exists() and not out.is_dir():
-        parser.error(f"--out {out} exists and is not a folder")
+        fail(parser.prog, f"--out {out} exists and is not a folder")
     if out.is_symlink():
-        parser.error(f"--out {out} is a link: give the folder itself")
+        fail(parser.prog, f"--out {out} is a link: give the folder itself")
     try:
         probe_output(out)
     except OutputFolderError as err:
-        parser.error(f"--out: {err}")
+        fail(parser.prog, f"--out: {err}")

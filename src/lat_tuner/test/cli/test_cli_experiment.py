@@ -299,13 +299,13 @@ def test_an_out_that_cannot_be_written_is_refused_before_tuning(
     afile = tmp_path / "afile"
     afile.write_text("kept")
     code, err = _one_line_exit(capsys, _args(prepared, afile))
-    assert code == 2 and "exists and is not a folder" in err and afile.read_text() == "kept"
+    assert code == 1 and "exists and is not a folder" in err and afile.read_text() == "kept"
     code, err = _one_line_exit(capsys, _args(prepared, Path("/proc/x")))
-    assert code == 2 and "cannot write to /proc/x" in err
+    assert code == 1 and "cannot write to /proc/x" in err
     (tmp_path / "full").mkdir()
     full_disk.fill(tmp_path / "full")  # type: ignore[attr-defined]  # the full_disk fixture is typed object
     code, err = _one_line_exit(capsys, _args(prepared, tmp_path / "full" / "o"))
-    assert code == 2 and "No space left on device" in err
+    assert code == 1 and "No space left on device" in err
     assert not spies["load_tuning_data"].calls and not spies["run_experiment"].calls
 
 

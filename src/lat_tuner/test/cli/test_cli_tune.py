@@ -798,7 +798,7 @@ def test_out_that_is_a_file_or_not_writable_is_refused_before_tuning(
     afile = tmp_path / "afile"
     afile.write_text("")
     code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, afile)))
-    assert code == 2 and "exists and is not a folder" in err
+    assert code == 1 and "exists and is not a folder" in err
     locked = tmp_path / "ro"
     locked.mkdir()
     locked.chmod(0o500)
@@ -808,9 +808,9 @@ def test_out_that_is_a_file_or_not_writable_is_refused_before_tuning(
         code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, locked / "out")))
     finally:
         locked.chmod(0o700)
-    assert code == 2 and "Permission denied" in err and str(locked / "out") in err
+    assert code == 1 and "Permission denied" in err and str(locked / "out") in err
     code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, Path("/proc/x"))))
-    assert code == 2 and "cannot write to /proc/x" in err
+    assert code == 1 and "cannot write to /proc/x" in err
     assert not any(backend_calls.values())
 
 
@@ -820,7 +820,7 @@ def test_a_full_disk_is_one_line_before_tuning(
     full_disk.fill(tmp_path)  # type: ignore[attr-defined]  # the full_disk fixture is typed object
     out = tmp_path / "t"
     code, err = _one_line_exit(capsys, lambda: tune_cli.main(_args(prepared, out)))
-    assert code == 2 and f"--out: cannot write to {out}: No space left on device" in err
+    assert code == 1 and f"--out: cannot write to {out}: No space left on device" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]
 
 
