@@ -153,8 +153,11 @@ def read_checkpoint(path: Path) -> CheckpointData:
         with np.load(path, allow_pickle=False) as npz:
             arrays: dict[str, NDArray[Any]] = {k: npz[k] for k in npz.files}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as err:
+        # numpy's text for bytes that are not an .npz advises loading them unsafely
+        # (allow_pickle): never passed on
+        why = "not an .npz archive" if "allow_pickle" in str(err) else str(err)
         raise CheckpointError(
-            f"{where} cannot be read (truncated or not a checkpoint): {err}"
+            f"{where} cannot be read (truncated or not a checkpoint): {why}"
         ) from err
     if "meta" not in arrays:
         raise CheckpointError(f"{where} lacks its meta record: not a checkpoint of this tuner")

@@ -112,7 +112,10 @@ def _rewrite(path: Path, change: dict[str, object] | None = None, drop: str | No
             lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]),
             "checkpoint {path} cannot be read (truncated or not a checkpoint)",
         ),
-        (lambda p: p.write_text("generation 3\n"), "checkpoint {path} cannot be read"),
+        (
+            lambda p: p.write_text("generation 3\n"),  # numpy's advice to unpickle: not passed on
+            "checkpoint {path} cannot be read (truncated or not a checkpoint): not an .npz archive",
+        ),
         (lambda p: _rewrite(p, drop="meta"), "checkpoint {path} lacks its meta record"),
         (lambda p: _rewrite(p, {"rng_state": None}), "checkpoint {path} lacks rng_state"),
         (lambda p: _rewrite(p, {"format": 1}), "checkpoint {path} has format 1"),
