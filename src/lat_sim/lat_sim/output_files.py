@@ -88,10 +88,18 @@ def _mode(default: int) -> int:
     return default & ~mask
 
 
-def cause(err: OSError) -> str:
+def cause(err: BaseException) -> str:
     """The cause of a failed system call in words (``No space left on device``), without
-    the errno number and the path that ``str(err)`` repeats."""
-    return err.strerror or str(err)
+    the errno number and the path that ``str(err)`` repeats; for an error that a library
+    raised from one (rosbags' writer), that system call's; else ``str(err)``."""
+    seen: set[int] = set()
+    current: BaseException | None = err
+    while current is not None and id(current) not in seen:
+        if isinstance(current, OSError) and current.strerror:
+            return current.strerror
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return str(err)
 
 
 def _temporary_prefix(path: Path) -> str:
@@ -478,11 +486,11 @@ def staged_folder(target: str | Path, make: bool = True) -> Iterator[StagedFolde
         raise OutputFolderError(f"cannot write to {target}: {cause(err)}") from err
     try:
         yield StagedFolder(path, target)
-    except OutputFolderError as err:  # name the output, not its staging name
+    except SimError as err:  # name the output, not its staging name (a writer's error too)
         shown = str(err).replace(str(path), str(target))
         if shown == str(err):
             raise
-        raise OutputFolderError(shown) from err
+        raise type(err)(shown) from err
     finally:
         # Not committed: what was written; committed: the old folder, swapped out.
         shutil.rmtree(staging, ignore_errors=True)

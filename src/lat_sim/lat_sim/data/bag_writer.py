@@ -55,6 +55,7 @@ from lat_sim.data.bag_types import (
     jazzy_typestore,
 )
 from lat_sim.errors import BagError
+from lat_sim.output_files import cause
 
 __all__ = ["STORAGES", "write_chunk_crcs", "write_raw_bag"]
 
@@ -135,7 +136,7 @@ def write_raw_bag(
     except Exception as err:  # rosbags, serialiser or file system: all end the same way
         # The path did not exist before, so whatever is there now was made by this call.
         shutil.rmtree(path, ignore_errors=True)
-        raise BagError(f"{label}: {err}") from err
+        raise BagError(f"{label}: {cause(err)}") from err
     except BaseException:  # Ctrl-C or an exit: no partial bag is left behind either
         shutil.rmtree(path, ignore_errors=True)
         raise

@@ -88,6 +88,7 @@ from lat_sim.closed_loop.evaluation import Evaluation, section_cost, total
 from lat_sim.closed_loop.section import PreparedSection, SectionGeometry
 from lat_sim.closed_loop.simulation import ClosedLoopResult, run_closed_loop
 from lat_sim.errors import SimError
+from lat_sim.output_files import cause
 
 # Lock-step QoS (the topic table's): RELIABLE, so a replay loses nothing.
 QOS = topic_qos(TRAJECTORY, CycleMode.LOCKSTEP)
@@ -180,7 +181,7 @@ class Recorder:
                 for topic, stamp_ns, data in self.messages:
                     writer.write(connections[topic], stamp_ns, data)
         except Exception as err:  # rosbags raises several types; one outward
-            raise ReplayError(f"cannot write bag {path}: {err}") from err
+            raise ReplayError(f"cannot write bag {path}: {cause(err)}") from err
         return path
 
 

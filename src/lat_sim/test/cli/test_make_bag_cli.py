@@ -130,3 +130,24 @@ def test_duration_of_a_real_drive_is_refused(tmp_path: Path, capsys: pytest.Capt
     assert info.value.code == 2 and err.count("\n") == 1
     assert "--duration is for synthetic drives: a comma bag is as long as its recording" in err
     assert not (tmp_path / "c").exists()
+
+
+def test_a_full_disk_is_one_line_naming_the_bag_not_its_staging(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    from lat_sim.data import bag_writer
+
+    def disk_full(file: Path) -> None:  # the last write of a bag: its chunk CRCs
+        raise OSError(errno.ENOSPC, "No space left on device", str(file))
+
+    monkeypatch.setattr(bag_writer, "write_chunk_crcs", disk_full)
+    out = tmp_path / "bag"
+    with pytest.raises(SystemExit) as exit_info:
+        make_bag_cli.main(["synthetic", "--duration", "12", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 1 and err.count("\n") == 1
+    assert f"cannot write bag {out}: No space left on device" in err, err
+    assert "staging" not in err and "Errno" not in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
