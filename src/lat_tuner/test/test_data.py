@@ -141,6 +141,7 @@ def test_sections_one_planner_cannot_run_are_refused_naming_two(
     for section in sections:
         save_section(section, tmp_path / "mixed" / f"{section.name}.npz")
     first, other = sorted(s.name for s in sections)[0], sections[3].name
+    first, other = (tmp_path / "mixed" / f"{name}.npz" for name in (first, other))  # by file
     with pytest.raises(TunerError, match=re.escape(f"{first} and {other} differ in their {what}")):
         load_tuning_data([tmp_path / "mixed"])
 

@@ -15,6 +15,8 @@ class OneLineArgumentParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are a single line on stderr, exit status 2."""
 
     def error(self, message: str) -> NoReturn:
+        if message.endswith("expected one argument"):  # argparse took "-1,2" for an option
+            message += " (a value that starts with '-' goes as --option=VALUE)"
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 

@@ -454,8 +454,10 @@ def check_one_planner(sections: Sequence[PreparedSection], planner_settings: boo
         for key, label in keys:
             mine, theirs = getattr(first, key), getattr(other, key)
             if mine != theirs:
+                # by file where they came from one (two folders may hold the same names)
+                one, two = (s.source or s.name for s in (first, other))
                 raise SectionFormatError(
-                    f"sections {first.name} and {other.name} differ in their {label} "
+                    f"sections {one} and {two} differ in their {label} "
                     f"({mine:g} and {theirs:g}): one planner runs all sections, prepare "
                     "them alike (the same --horizon, --ts, --u-min, --u-max) or pass them "
                     "separately"

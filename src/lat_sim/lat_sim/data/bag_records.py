@@ -165,7 +165,8 @@ def _read_with_rosbags(target: Path, records: TopicRecords, label: str) -> Excep
     except Exception as err:
         where = "before the first message" if last_ns is None else f"after {at(last_ns)}"
         if "checksum mismatch" in str(err):  # rosbags' ReaderError of a chunk's CRC
-            damaged = label if target.is_dir() else f"{label}: {target.name}"
+            files = sorted(target.glob("*.mcap")) if target.is_dir() else [target]
+            damaged = f"{label}: {files[0].name}" if len(files) == 1 else label  # the file
             raise BagError(
                 f"{damaged} is damaged: a chunk's CRC does not match its data (the chunk "
                 f"{where}); nothing of it is used"

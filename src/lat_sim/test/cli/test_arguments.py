@@ -49,3 +49,16 @@ def test_fail_joins_the_message_onto_one_line(capsys: pytest.CaptureFixture) -> 
         fail("lat_sim y", "first\n  second", 3)
     assert info.value.code == 3
     assert capsys.readouterr().err == "lat_sim y: error: first second\n"
+
+
+def test_a_value_that_starts_with_a_dash_is_told_how_to_pass_it(
+    capsys: pytest.CaptureFixture,
+) -> None:
+
+    parser = OneLineArgumentParser(prog="p")
+    parser.add_argument("--dcfp")
+    with pytest.raises(SystemExit) as exit_info:
+        parser.parse_args(["--dcfp", "-1,1,1,1,1"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "goes as --option=VALUE" in err and err.count("\n") == 1
+    assert parser.parse_args(["--dcfp=-1,1,1,1,1"]).dcfp == "-1,1,1,1,1"

@@ -110,4 +110,5 @@ def test_sections_of_different_horizons_are_one_line_naming_two(
         evaluate_cli.main(argv)
     err = capsys.readouterr().err
     assert info.value.code == 1 and err.count("\n") == 1 and "Traceback" not in err
-    assert f"sections {a.name} and {b.name} differ in their horizon N (30 and 20)" in err
+    one, two = (tmp_path / f"{s.name}.npz" for s in (a, b))  # by file: names may repeat
+    assert f"sections {one} and {two} differ in their horizon N (30 and 20)" in err

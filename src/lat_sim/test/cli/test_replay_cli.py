@@ -122,7 +122,8 @@ def test_sections_one_planner_cannot_run_are_refused_before_ros_starts(
         replay.main([str(tmp_path), "--dcfp", SET_A])
     err = capsys.readouterr().err
     assert info.value.code == 1 and err.count("\n") == 1
-    assert f"sections {a.name} and {b.name} differ in their {what}" in err
+    one, two = (tmp_path / f"{s.name}.npz" for s in (a, b))  # by file: names may repeat
+    assert f"sections {one} and {two} differ in their {what}" in err
 
 
 @pytest.mark.parametrize(("signal_name", "code"), [("SIGINT", 130), ("SIGTERM", 143)])

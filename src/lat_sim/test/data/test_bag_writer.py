@@ -216,7 +216,8 @@ def test_chunks_carry_crcs_and_a_flipped_bit_is_one_line(tmp_path: Path, compres
         message = str(info.value)
         assert "\n" not in message and str(bag) in message
         if not compress:
-            assert f"bag {bag} is damaged: a chunk's CRC does not match its data" in message
+            said = f"bag {bag}: {file.name} is damaged: a chunk's CRC does not match its data"
+            assert said in message
     file.write_bytes(good)
     assert len(read_raw_bag(bag).lanes) == len(drive.lanes)
 
