@@ -59,7 +59,7 @@ from lat_tuner.change_interval import paired_change_interval, relative_change
 from lat_tuner.data import TuningData, fingerprint
 from lat_tuner.limits_report import add_limits, draw_limit_lines, limits_markdown
 from lat_tuner.report_warnings import (
-    SectionExtrapolation,
+    SectionBeyondView,
     SectionStageCosts,
     SplitFacts,
     WarningFacts,
@@ -155,7 +155,7 @@ def relative_test_change(
 def warning_facts(
     data: TuningData,
     section_stage_costs: dict[str, dict[str, list[SectionStageCosts]]] | None = None,
-    extrapolation: Sequence[SectionExtrapolation] | None = None,
+    extrapolation: Sequence[SectionBeyondView] | None = None,
 ) -> WarningFacts:
     """The facts of :func:`lat_tuner.report_warnings.report_warnings` that a report has:
     the split, the closed loops' stage costs where they were run, and each section's
@@ -165,7 +165,7 @@ def warning_facts(
     if extrapolation is None:
         known = extrapolation_summary([*data.train, *data.test]).sections
         extrapolation = [
-            SectionExtrapolation(s.name, s.beyond_view_share, s.horizon_points) for s in known
+            SectionBeyondView(s.name, s.beyond_view_share, s.horizon_points) for s in known
         ] or None
     train_s = sum(duration_s(s) for s in data.train)
     test_s = sum(duration_s(s) for s in data.test)

@@ -62,8 +62,9 @@ class SectionStageCosts(NamedTuple):
     costs: NDArray[np.float64]  # (M,)
 
 
-class SectionExtrapolation(NamedTuple):
-    """Of one section's horizon points (rows times N+1), the share beyond the view."""
+class SectionBeyondView(NamedTuple):
+    """Of one section's horizon points (rows times N+1), the share beyond the view: the
+    two figures of lat_sim's ``SectionExtrapolation`` this check reads."""
 
     name: str
     share_beyond_view: float
@@ -77,7 +78,7 @@ class WarningFacts:
     split: SplitFacts | None = None
     # split ("train", "test") -> planner ("DCFP planner", ...) -> its sections' stage costs
     stage_costs: Mapping[str, Mapping[str, Sequence[SectionStageCosts]]] | None = None
-    extrapolation: Sequence[SectionExtrapolation] | None = None
+    extrapolation: Sequence[SectionBeyondView] | None = None
 
 
 def _plural(count: int, word: str) -> str:

@@ -21,7 +21,7 @@ from lat_tuner.report import (
     write_markdown,
     write_outputs,
 )
-from lat_tuner.report_warnings import SectionExtrapolation, report_warnings
+from lat_tuner.report_warnings import SectionBeyondView, report_warnings
 from lat_tuner.search import DESettings
 from lat_tuner.search.problem import scaled_like
 from lat_tuner.tune import TuneResult, tune
@@ -167,7 +167,7 @@ def test_the_markdown_gives_warnings_shares_and_the_interval(
 
 def test_extrapolation_figures_given_to_the_report_facts_reach_the_warnings(tuned: tuple) -> None:
     _, data = tuned
-    beyond = [SectionExtrapolation(s.name, 0.3, 31 * s.steps) for s in data.test]
+    beyond = [SectionBeyondView(s.name, 0.3, 31 * s.steps) for s in data.test]
     assert [w.kind for w in report_warnings(warning_facts(data))] == []
     facts = warning_facts(data, extrapolation=beyond)
     assert [w.kind for w in report_warnings(facts)] == ["extrapolated"]

@@ -6,7 +6,7 @@ import pytest
 from lat_tuner.report_warnings import (
     CHECKS,
     ReportWarning,
-    SectionExtrapolation,
+    SectionBeyondView,
     SectionStageCosts,
     SplitFacts,
     WarningFacts,
@@ -83,14 +83,14 @@ def test_cost_concentrated_is_silent_on_costs_spread_over_the_rows() -> None:
 
 def test_extrapolated_fires_above_a_tenth_of_the_horizon_points_naming_the_worst() -> None:
     many = [
-        SectionExtrapolation("motorway", 0.02, 31_000),
-        SectionExtrapolation("urban", 0.45, 10_000),
+        SectionBeyondView("motorway", 0.02, 31_000),
+        SectionBeyondView("urban", 0.45, 10_000),
     ]
     (warning,) = report_warnings(WarningFacts(extrapolation=many))
     assert warning.kind == "extrapolated"
     assert warning.message.startswith("12.5 % of the horizon points")
     assert "urban 45 %" in warning.message and "motorway" not in warning.message
-    few = [SectionExtrapolation("motorway", 0.02, 31_000), SectionExtrapolation("u", 0.3, 2_000)]
+    few = [SectionBeyondView("motorway", 0.02, 31_000), SectionBeyondView("u", 0.3, 2_000)]
     assert report_warnings(WarningFacts(extrapolation=few)) == []
 
 

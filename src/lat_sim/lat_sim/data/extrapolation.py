@@ -96,25 +96,6 @@ class ExtrapolationSummary(NamedTuple):
     def max_beyond_view_m(self) -> float | None:
         return max((s.max_beyond_view_m for s in self.sections), default=None)
 
-    @property
-    def extrapolated(self) -> bool:
-        """More than :data:`EXTRAPOLATED_SHARE` of the horizon points lie beyond the view."""
-        share = self.beyond_view_share
-        return share is not None and share > EXTRAPOLATED_SHARE
-
-    def warning(self) -> str | None:
-        """The report's ``extrapolated`` message (naming the worst section), or None."""
-        if not self.extrapolated:
-            return None
-        worst = max(self.sections, key=lambda s: s.beyond_view_share)
-        return (
-            f"{self.beyond_view_share:.1%} of the horizon points lie beyond the lane "
-            f"estimates' view (more than {EXTRAPOLATED_SHARE:.0%}), up to "
-            f"{self.max_beyond_view_m:.1f} m beyond; the planner follows the lane "
-            f"reader's continuation there; most in section {worst.name} "
-            f"({worst.beyond_view_share:.1%})"
-        )
-
     def as_dict(self) -> dict[str, object]:
         """For JSON: the overall figures, each section's, and the unknown sections."""
         return {

@@ -45,27 +45,24 @@ def test_the_overall_share_is_over_all_points_and_unknown_sections_are_named() -
     assert summary.horizon_points == 400 and summary.beyond_view_points == 30
     assert summary.beyond_view_share == pytest.approx(30 / 400)
     assert summary.max_beyond_view_m == 3.0
-    assert not summary.extrapolated and summary.warning() is None
     as_dict = summary.as_dict()
     assert [s["name"] for s in as_dict["sections"]] == ["a", "b"]
     assert as_dict["sections"][0]["beyond_view_share"] == pytest.approx(0.3)
     assert as_dict["unknown_sections"] == ["old"] and as_dict["warning_share"] == 0.1
 
 
-def test_more_than_a_tenth_beyond_the_view_is_extrapolated_naming_the_worst_section() -> None:
+def test_the_share_the_warning_threshold_reads() -> None:
+    """The figures the ``extrapolated`` warning (lat_tuner.report_warnings, one rule)
+    and prepare's line compare with EXTRAPOLATED_SHARE."""
     assert EXTRAPOLATED_SHARE == 0.10
-    exactly = extrapolation_summary([section("a", 1)])  # 10 %: not more than a tenth
-    assert exactly.beyond_view_share == pytest.approx(0.1) and not exactly.extrapolated
+    exactly = extrapolation_summary([section("a", 1)])
+    assert exactly.beyond_view_share == pytest.approx(0.1)
     over = extrapolation_summary([section("a", 2), section("b", 1)])
-    assert over.extrapolated
-    message = over.warning()
-    assert message is not None
-    assert message.startswith("15.0% of the horizon points lie beyond the lane estimates' view")
-    assert "up to 2.0 m beyond" in message and "most in section a (20.0%)" in message
+    assert over.beyond_view_share == pytest.approx(0.15) and over.max_beyond_view_m == 2.0
+    assert [s.beyond_view_share for s in over.sections] == pytest.approx([0.2, 0.1])
 
 
 def test_no_known_section_gives_no_figures() -> None:
     plain = synthetic_section("old", ROAD, SpeedProfile(20.0), 10, horizon_steps=9)
     summary = extrapolation_summary([plain])
     assert summary.beyond_view_share is None and summary.max_beyond_view_m is None
-    assert not summary.extrapolated
