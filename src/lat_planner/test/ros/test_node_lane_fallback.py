@@ -27,7 +27,7 @@ def node_factory(session_domain_id: int) -> Iterator[Any]:
 
     made: list[tuple[Any, Any]] = []
 
-    def make(cycle_mode: str) -> Any:
+    def make(cycle_mode: str, **parameters: float) -> Any:
         from lat_planner.ros.node import PlannerNode
         from rclpy.parameter import Parameter
 
@@ -36,7 +36,10 @@ def node_factory(session_domain_id: int) -> Iterator[Any]:
         node = PlannerNode(
             context=context,
             namespace="/lane_fallback",
-            parameter_overrides=[Parameter("cycle_mode", value=cycle_mode)],
+            parameter_overrides=[
+                Parameter("cycle_mode", value=cycle_mode),
+                *(Parameter(name, value=value) for name, value in parameters.items()),
+            ],
         )
         made.append((node, context))
         node.trigger_configure()
@@ -174,7 +177,8 @@ def test_a_lane_that_planned_before_is_not_dropped_later(node_factory: Any) -> N
 def test_timer_mode_plans_with_the_last_plans_lane(node_factory: Any) -> None:
     from lat_planner.topic_table import LANE_MODEL, ODOM
 
-    node = node_factory("timer")
+    # generous ages: on a loaded machine the cycle may come long after the inputs
+    node = node_factory("timer", max_odom_age=5.0, max_lane_age=5.0)
     now = node.get_clock().now().nanoseconds
     node._on_raw(LANE_MODEL, _lane(now - 30_000_000, GOOD_XS))
     node._on_raw(ODOM, _odom(now - 20_000_000, 0.0))

@@ -21,7 +21,7 @@ own cells, so the result does not depend on the threads' schedule.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: d13181e89b7c0c93
+# numba cache key: fcca6343de397758
 
 from __future__ import annotations
 

@@ -41,7 +41,7 @@ rounds, then the dual method), exactly as the scalar kernel.
 """
 
 # What this file compiles in from other files (test/test_numba_cache_keys.py):
-# numba cache key: 6185332f721570e3
+# numba cache key: 33b212849fb865ac
 
 from __future__ import annotations
 
