@@ -137,19 +137,29 @@ def launch(
     ends after this (a console script), so a signal after ``main`` returned ends it with
     ``main``'s status (:func:`_finish_on_signal`)."""
     module, _, function = target.partition(":")
-    with sigterm_raises():
-        try:
-            main = getattr(importlib.import_module(module), function)
-            code = int(main())
-        except BaseException as err:
-            stop = _stop_in_chain(err)
-            if stop is None:  # SystemExit, a fault: as they are
-                raise
-            if status_on_stop is not None:  # a stop is this one's normal end: no line
-                return status_on_stop
-            word, status = stop_status(stop)
-            sys.stderr.write(f"{prog}: error: {word}\n")  # the form of every other one-line error
-            return status
+    stops = StopSignals()
+    previous = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    stops.install()
+    try:
+        loaded = importlib.import_module(module)
+        if stops.received is not None:
+            # a library's ``except BaseException`` swallowed the stop while it loaded
+            # (seen once in a clean-clone CI run, SIGINT during make_dataset's imports)
+            raise KeyboardInterrupt if stops.received == signal.SIGINT else TerminatedError
+        code = int(getattr(loaded, function)())
+    except BaseException as err:
+        stop = _stop_in_chain(err)
+        if stop is None:  # SystemExit, a fault: as they are
+            raise
+        if status_on_stop is not None:  # a stop is this one's normal end: no line
+            return status_on_stop
+        word, status = stop_status(stop)
+        sys.stderr.write(f"{prog}: error: {word}\n")  # the form of every other one-line error
+        return status
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, previous[0])
+            signal.signal(signal.SIGTERM, previous[1])
     if executable:  # the console script: what follows is the process's exit
         _finish_on_signal(code)
     return code

@@ -46,9 +46,23 @@ def stopped_with_its_own_line():  # a command's except clause: its line, then it
 """
 
 
+SWALLOWING_IMPORT = """
+import signal
+
+try:  # a library that catches everything while it loads
+    signal.raise_signal(signal.SIGINT)
+except BaseException:
+    pass
+
+def main():
+    return 0
+"""
+
+
 @pytest.fixture
 def commands(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
     (tmp_path / "signal_commands.py").write_text(COMMANDS)
+    (tmp_path / "swallowing_import.py").write_text(SWALLOWING_IMPORT)
     monkeypatch.syspath_prepend(str(tmp_path))
     return "signal_commands"
 
@@ -67,6 +81,15 @@ def test_a_commands_own_stop_line_is_the_only_one(
         launch(f"{commands}:stopped_with_its_own_line", "x")
     assert exit_info.value.code == 143
     assert capsys.readouterr().err == "x: error: terminated; what was kept\n"
+
+
+def test_a_stop_swallowed_by_an_import_still_stops(
+    commands: str, capsys: pytest.CaptureFixture
+) -> None:
+    before = signal.getsignal(signal.SIGINT)
+    assert launch("swallowing_import:main", "lat_sim make_dataset") == 130
+    assert capsys.readouterr().err == "lat_sim make_dataset: error: interrupted\n"
+    assert signal.getsignal(signal.SIGINT) is before  # in process: the handlers come back
 
 
 def test_the_planner_stops_silently_with_0(commands: str, capsys: pytest.CaptureFixture) -> None:
