@@ -26,6 +26,11 @@ def fail(prog: str, message: str, status: int = 1) -> NoReturn:
     raise SystemExit(status)
 
 
+def warn(prog: str, message: str) -> None:
+    """Print ``prog: warning: message`` as one line on stderr (the run goes on)."""
+    sys.stderr.write(f"{prog}: warning: {' '.join(str(message).split())}\n")
+
+
 def finite_float(text: str) -> float:
     """An argparse type: a finite number (``nan`` and ``inf`` are refused by name)."""
     try:

@@ -8,6 +8,7 @@ stderr if the bag cannot be read or the planner does not answer.
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 from collections.abc import Sequence
@@ -15,7 +16,7 @@ from pathlib import Path
 
 from rclpy.utilities import remove_ros_args
 
-from lat_sim.cli.arguments import OneLineArgumentParser, fail, positive_float, positive_int
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, positive_float, positive_int, warn
 from lat_sim.cli.ros_session import ros_session
 from lat_sim.data.bag_types import BagTopics
 
@@ -73,7 +74,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
             args.timeout,
             args.rate,
             args.max_steps,
-            lambda message: sys.stderr.write(f"{prog}: warning: {message}\n"),
+            functools.partial(warn, prog),
         )
     if args.json:
         print(json.dumps(result.as_json()))

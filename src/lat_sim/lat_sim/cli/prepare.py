@@ -39,7 +39,6 @@ import argparse
 import json
 import math
 import os
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -48,7 +47,7 @@ from lat_planner.planner_parameters import PARAMETER_SPECS
 from lat_planner.process_signals import TerminatedError, stop_status
 from lat_planner.topic_table import LANE_MODEL, ODOM
 
-from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, finite_float, seed_argument, warn
 from lat_sim.closed_loop.section import PreparedSection, save_section
 from lat_sim.data.bag_reader import read_raw_bag
 from lat_sim.data.bag_types import BagTopics
@@ -224,11 +223,11 @@ def _prepare_bags(
                 )
             if i == len(args.bags) - 1 and not digests:
                 fail(PROG, f"{reason}; no bag gave a section, nothing written")
-            sys.stderr.write(f"{PROG}: warning: skipped bag {bag}: {reason}\n")
+            warn(PROG, f"skipped bag {bag}: {reason}")
             skipped.append({"bag": str(bag), "reason": reason})
             continue
         for warning in prepared.warnings:
-            sys.stderr.write(f"{PROG}: warning: {' '.join(warning.split())}\n")
+            warn(PROG, warning)
         reports.append(
             {
                 "bag": str(bag),

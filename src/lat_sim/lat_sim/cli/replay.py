@@ -17,6 +17,7 @@ in ``lat_planner.ros.topics``, is far smaller).
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 from collections.abc import Sequence
@@ -30,6 +31,7 @@ from lat_sim.cli.arguments import (
     fail,
     positive_float,
     positive_int,
+    warn,
 )
 from lat_sim.cli.evaluate import format_table
 from lat_sim.cli.ros_session import ros_session
@@ -108,9 +110,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     from lat_sim.ros import sim_node
 
     try:
-        sections = load_drive_sections(
-            args.bags, lambda message: sys.stderr.write(f"{prog}: warning: {message}\n")
-        )
+        sections = load_drive_sections(args.bags, functools.partial(warn, prog))
         check_one_planner(sections)  # one planner node serves them all
         sim_node.planner_parameters_for(sections)
     except SimError as err:

@@ -7,7 +7,13 @@ import argparse
 
 import pytest
 from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
-from lat_sim.cli.arguments import OneLineArgumentParser, cfp_argument, dcfp_argument, fail
+from lat_sim.cli.arguments import (
+    OneLineArgumentParser,
+    cfp_argument,
+    dcfp_argument,
+    fail,
+    warn,
+)
 
 
 def test_cfp_and_dcfp_from_text() -> None:
@@ -62,3 +68,8 @@ def test_a_value_that_starts_with_a_dash_is_told_how_to_pass_it(
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and "goes as --option=VALUE" in err and err.count("\n") == 1
     assert parser.parse_args(["--dcfp=-1,1,1,1,1"]).dcfp == "-1,1,1,1,1"
+
+
+def test_a_warning_is_one_line_and_the_run_goes_on(capsys: pytest.CaptureFixture) -> None:
+    warn("lat_sim prepare", "bag b is truncated:\n  read 1.0 s")
+    assert capsys.readouterr().err == "lat_sim prepare: warning: bag b is truncated: read 1.0 s\n"

@@ -45,6 +45,7 @@ from lat_sim.cli.arguments import (
     finite_float,
     positive_int,
     seed_argument,
+    warn,
 )
 from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.closed_loop.section import PreparedSection
@@ -439,11 +440,11 @@ def _distinct_splits(draws: Sequence[Draw]) -> int:
         key = (draw.dataset_seed, *sorted(s.name for s in draw.data.test))
         if key in seen:
             j = seen[key]
-            print(
-                f"{PROG}: warning: draws {j + 1} and {i + 1} ({draws[j].label} and "
-                f"{draw.label}) have the same test sections: with this few sections the "
-                "split search finds the same best split for several seeds",
-                file=sys.stderr,
+            warn(
+                PROG,
+                f"draws {j + 1} and {i + 1} ({draws[j].label} and {draw.label}) have the "
+                "same test sections: with this few sections the split search finds the same "
+                "best split for several seeds",
             )
         else:
             seen[key] = i
@@ -562,7 +563,7 @@ def _protocol(
     try:
         draws = _draws(args)
         for warning in draws[0].data.warnings:  # also in experiment.json "warnings"
-            print(f"{PROG}: warning: {warning['message']}", file=sys.stderr)
+            warn(PROG, warning["message"])
         if args.generate:
             sets = generate_dcfps(draws[0].data.train, args.generate, args.seed)
         else:

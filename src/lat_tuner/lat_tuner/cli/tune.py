@@ -22,7 +22,7 @@ import numpy as np
 from lat_planner.errors import ParameterError
 from lat_planner.process_signals import TerminatedError, sigterm_raises, stop_status
 from lat_planner.weights import DesiredCostFunctionParameters
-from lat_sim.cli.arguments import OneLineArgumentParser, fail
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, warn
 from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.errors import SimError
 from lat_sim.output_files import OutputFolderError, folder_lock
@@ -336,7 +336,7 @@ def run(
     try:
         data = load_tuning_data(args.data, args.test_fraction, args.seed)
         for warning in data.warnings:  # also in report.json "warnings"
-            print(f"{PROG}: warning: {warning['message']}", file=sys.stderr)
+            warn(PROG, warning["message"])
         check_before_tuning(args, data, dcfp)
         if args.resume:  # before a backend (a cluster, planner nodes) is started
             check_checkpoint(
