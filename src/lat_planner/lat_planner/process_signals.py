@@ -5,8 +5,8 @@ kept (the planner node exits 0: a stop is its normal end). SIGINT is Python's
 KeyboardInterrupt; SIGTERM raises :class:`TerminatedError` the same way, so one
 ``except`` catches both and :func:`stop_status` tells them apart.
 
-Every console script enters through :func:`launch`, which sets the SIGTERM handler
-*before* it imports the command's module (numpy, numba, rclpy: the first second of a
+Every console script enters through :func:`launch`, which sets the SIGINT and SIGTERM
+handlers *before* it imports the command's module (numpy, numba, rclpy: the first second of a
 run), so a signal at any moment after the interpreter's own start is one line, not a
 traceback nor Python's silent default. Imports no ROS, nothing outside the standard
 library: it lives in the lowest package so that all three share it.
@@ -157,7 +157,9 @@ def launch(
         sys.stderr.write(f"{prog}: error: {word}\n")  # the form of every other one-line error
         return status
     finally:
-        if threading.current_thread() is threading.main_thread():
+        # In process (tests) the handlers come back; a console script keeps raising ones
+        # until the finishing ones replace them (no default handler in between).
+        if not executable and threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGINT, previous[0])
             signal.signal(signal.SIGTERM, previous[1])
     if executable:  # the console script: what follows is the process's exit

@@ -58,9 +58,10 @@ gets a summary about once a second, named after the node's fully qualified name
 
 A lane estimate that the lane reader cannot read at the vehicle's pose (it turns back,
 its points are out of order, no foot: ``LaneGeometryError``) the first time a cycle
-uses it is dropped, as ``prepare`` drops it, and the cycle plans with the lane estimate
-the last plan used, if that is still within ``max_lane_age`` (the status says
-``dropped_lane``); one that planned before and fails later skips that cycle.
+uses it is dropped, as ``prepare`` drops it, and the cycle plans with the one before it
+(lockstep: the newest other estimate stamped at or before the cycle; timer: the last
+plan's), if that is still within ``max_lane_age`` (the status says ``dropped_lane``);
+one that planned before and fails later skips that cycle.
 
 Bad input of any kind (bytes that do not decode, NaN, a wrong horizon, a lane that
 cannot be read or has more than ``max_lane_points`` poses) or a QP that is not

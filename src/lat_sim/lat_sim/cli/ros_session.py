@@ -73,5 +73,5 @@ def _write_recording(prog: str, recorder: Any, record: Path | None) -> str:
         recorder.write(staging.path)
         staging.commit()
     stamps = [stamp_ns for _, stamp_ns, _ in recorder.messages]
-    span_s = (max(stamps) - min(stamps)) / 1e9 if stamps else 0.0
+    span_s = (max(stamps) - min(stamps)) / 1e9
     return f"; {len(stamps)} messages ({span_s:.1f} s) recorded in {record}"
