@@ -19,11 +19,15 @@ plan with it, and ``ros/`` wraps it as the ``planner`` node:
 - ``topic_table``: every topic's name, type, direction and QoS per cycle mode;
 - ``timer_cycle``: the inputs of a timer-mode cycle (lane frame, plan resampling,
   eq. 1 advance);
+- ``stamp_synchronizer``: which inputs a lock-step cycle plans from (slots, eviction,
+  the lane ring);
+- ``cycle_status``: the keys of the per-cycle status;
+- ``command_line``: one-line argument errors and ``fail``/``warn`` (every executable);
 - ``cycle_diagnostics``: the ``/diagnostics`` summary and its levels;
 - ``numba_cache``: numba's cache in a user folder, never in the source tree;
 - ``errors``: the package's error classes.
 
-``ros/``: ``node``, ``topics``, ``launch``, ``runtime`` (the ROS 2 shell).
+``ros/``: the ROS 2 shell (its ``__init__`` lists the modules).
 """
 
 from lat_planner.numba_cache import use_user_cache_dir

@@ -7,4 +7,5 @@ from lat_planner.process_signals import launch
 
 
 def planner() -> int:
-    return launch("lat_planner.ros.node:main", "planner", status_on_stop=0, executable=True)
+    main = "lat_planner.ros.planner_process:main"
+    return launch(main, "planner", status_on_stop=0, executable=True)

@@ -31,7 +31,8 @@ Inputs of the planner node:
 A planning cycle runs for each stamp S at which both ``odom`` and
 ``longitudinal_plan`` (and ``accel`` if ``wait_for_accel``) have arrived,
 against the newest lane estimate stamped at or before S
-(:mod:`lat_planner.ros.node` has the rules).
+(:mod:`lat_planner.ros.lockstep_cycle` and :mod:`lat_planner.ros.timer_planning` have
+the rules).
 
 Outputs, stamped S:
 

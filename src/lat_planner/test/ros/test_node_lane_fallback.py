@@ -45,10 +45,11 @@ def node_factory(session_domain_id: int) -> Iterator[Any]:
         node.trigger_configure()
         node.trigger_activate()
         node.plans, node.failures = [], []
-        publish_plan, report_failure = node._publish_plan, node._report_failure
+        output = node.output
+        publish_plan, report_failure = output.plan, output.failure
 
         def record_plan(stamp_ns: int, *args: Any) -> None:
-            lane, extra = args[5], args[-1]  # (parameters, step, plan_msg, plan, frame, lane, ..)
+            lane, extra = args[5], args[-1]  # (parameters, step, profile, plan, frame, lane, ..)
             node.plans.append((stamp_ns, lane.stamp_ns, dict(extra)))
             publish_plan(stamp_ns, *args)
 
@@ -56,7 +57,7 @@ def node_factory(session_domain_id: int) -> Iterator[Any]:
             node.failures.append((stamp_ns, reason, message))
             report_failure(stamp_ns, reason, message, *rest)
 
-        node._publish_plan, node._report_failure = record_plan, record_failure
+        output.plan, output.failure = record_plan, record_failure
         return node
 
     yield make

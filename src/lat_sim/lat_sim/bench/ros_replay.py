@@ -187,24 +187,25 @@ def _topic_of_reader(reader: Any, _data: bytes) -> str:
 
 def _patch_planner(stages: Stages) -> None:
     """Wrap the planner node's stages (module attributes, looked up at call time)."""
-    from lat_planner.ros import node, topics
+    from lat_planner.ros import lockstep_cycle, node, topics
     from rclpy.publisher import Publisher
 
     from lat_planner import frenet_state, lane_geometry
 
+    cycle = lockstep_cycle.LockstepCycle
     stages.patch(node.PlannerNode, "_on_raw", lambda _s, topic, _d: f"callback {topic.name}")
     stages.patch(topics.CdrReader, "__call__", _topic_of_reader)
-    stages.patch(node, "decode_lane_model", "lane_model message -> points")
-    stages.patch(node.PlannerNode, "_read_lane_ahead", "read lane ahead (at odom)")
-    stages.patch(node.PlannerNode, "_cycle", "planning cycle")
+    stages.patch(lockstep_cycle, "decode_lane_model", "lane_model message -> points")
+    stages.patch(cycle, "_read_lane_ahead", "read lane ahead (at odom)")
+    stages.patch(cycle, "cycle", "planning cycle")
     for name in ("decode_odometry", "decode_longitudinal_plan", "decode_accel"):
-        stages.patch(node, name, f"{name} (fields)")
-    stages.patch(node, "curvature_rate", "curvature_rate")
-    stages.patch(node, "planning_problem", "planning_problem")
+        stages.patch(lockstep_cycle, name, f"{name} (fields)")
+    stages.patch(lockstep_cycle, "curvature_rate", "curvature_rate")
+    stages.patch(lockstep_cycle, "planning_problem", "planning_problem")
     stages.patch(frenet_state, "read_lane", "read_lane (fit)")
     stages.patch(lane_geometry.LanePath, "foot", "LanePath.foot")
     stages.patch(lane_geometry.LanePath, "reference", "LanePath.reference")
-    stages.patch(node.PlannerNode, "_solve", "QP solve")
+    stages.patch(cycle, "solve", "QP solve")
     stages.patch(topics.CdrWriter, "trajectory", "serialise trajectory")
     stages.patch(topics.CdrWriter, "path", "serialise path")
     stages.patch(topics.CdrWriter, "diagnostics", "serialise diagnostics")
@@ -234,7 +235,7 @@ def _patch_sim(stages: Stages) -> None:
 
 def _instrumented_planner(out: Path, node_args: Sequence[str]) -> int:
     """The planner node's ``main`` with its stages timed; writes them to ``out`` at exit."""
-    from lat_planner.ros import node
+    from lat_planner.ros import planner_process
 
     stages = Stages()
     _patch_planner(stages)
@@ -242,7 +243,7 @@ def _instrumented_planner(out: Path, node_args: Sequence[str]) -> int:
     # SIGUSR1: the warm-up is over (its first cycle compiles and loads what the solvers need).
     signal.signal(signal.SIGUSR1, lambda *_: stages.reset())
     try:
-        return node.main(list(node_args))
+        return planner_process.main(list(node_args))
     finally:
         out.write_text(
             json.dumps({"stages": stages.as_dict(), "wall_s": time.perf_counter() - begin})

@@ -1,34 +1,18 @@
-"""Argument parsing shared by the executables: one clear stderr line on bad input."""
+"""Argument value types shared by the executables: one clear stderr line on bad input.
+
+The parser and ``fail``/``warn`` are :mod:`lat_planner.command_line`'s (re-exported here).
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
-from typing import NoReturn
 
+from lat_planner.command_line import OneLineArgumentParser as OneLineArgumentParser
+from lat_planner.command_line import fail as fail
+from lat_planner.command_line import warn as warn
 from lat_planner.errors import ParameterError
 from lat_planner.weights import CostFunctionParameters, DesiredCostFunctionParameters
-
-
-class OneLineArgumentParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are a single line on stderr, exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        if message.endswith("expected one argument"):  # argparse took "-1,2" for an option
-            message += " (a value that starts with '-' goes as --option=VALUE)"
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-def fail(prog: str, message: str, status: int = 1) -> NoReturn:
-    """Print ``prog: error: message`` as one line on stderr and exit."""
-    sys.stderr.write(f"{prog}: error: {' '.join(str(message).split())}\n")
-    raise SystemExit(status)
-
-
-def warn(prog: str, message: str) -> None:
-    """Print ``prog: warning: message`` as one line on stderr (the run goes on)."""
-    sys.stderr.write(f"{prog}: warning: {' '.join(str(message).split())}\n")
 
 
 def finite_float(text: str) -> float:

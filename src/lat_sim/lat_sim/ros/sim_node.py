@@ -84,6 +84,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory
 
+from lat_planner import cycle_status
 from lat_sim.closed_loop.evaluation import Evaluation, section_cost, total
 from lat_sim.closed_loop.section import PreparedSection, SectionGeometry
 from lat_sim.closed_loop.simulation import ClosedLoopResult, run_closed_loop
@@ -586,13 +587,15 @@ class SimNode(Node):
         geometry = section_geometry(section)
         lane_ns = int(geometry.lane_stamps[geometry.lane_of_row[k]])
         problems = []
-        if values.get("lane_stamp") != stamp_text(lane_ns):
+        used_lane = values.get(cycle_status.LANE_STAMP)
+        rate_source = values.get(cycle_status.CURVATURE_RATE_SOURCE)
+        if used_lane != stamp_text(lane_ns):
             problems.append(
-                f"it used the lane estimate of {values.get('lane_stamp')}, "
+                f"it used the lane estimate of {used_lane}, "
                 f"not {stamp_text(lane_ns)}"
             )
-        if values.get("curvature_rate_source") != CurvatureRateSource.ACCEL.value:
-            problems.append(f"kappa_dot came from {values.get('curvature_rate_source')}, not accel")
+        if rate_source != CurvatureRateSource.ACCEL.value:
+            problems.append(f"kappa_dot came from {rate_source}, not accel")
         return problems
 
     def run_section(
