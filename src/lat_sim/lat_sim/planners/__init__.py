@@ -1,0 +1,4 @@
+"""Planner nodes the project did not write (design section 11): the spec that says how to
+start, feed and tune one (``spec``), the converters of its output (``converters``) and
+its process under the tool's control (``node_process``); no ROS. The ROS side, the
+generic lock-step replay, is :mod:`lat_sim.ros.lockstep_replay`."""

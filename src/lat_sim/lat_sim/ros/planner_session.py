@@ -1,0 +1,171 @@
+"""One worker of a replay or a tuning through a planner spec (design section 11): the
+node's process, started in a namespace of its own, and the lock-step replay beside it.
+
+* :meth:`PlannerSession.start` starts the node (``command`` + the tool's ``--ros-args``),
+  waits for it in the graph and sets the spec's ``fixed`` values once;
+* :meth:`PlannerSession.evaluate` sets a candidate's parameters in one atomic call and
+  replays the sections (``reset: clock``: one process, the clock jumps back to each
+  section's start; ``reset: restart``: a fresh process per section). A node that
+  crashes is restarted and the candidate tried once more; a second crash is the
+  candidate's failure (:class:`~lat_sim.ros.lockstep_replay.NodeCrashedError`);
+* :meth:`PlannerSession.close` stops the node (SIGINT, SIGTERM, SIGKILL of its group)
+  and the replay node, whatever happened.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from lat_planner.weights import DesiredCostFunctionParameters
+
+from lat_sim.closed_loop.evaluation import Evaluation, section_cost, total
+from lat_sim.closed_loop.section import PreparedSection
+from lat_sim.closed_loop.simulation import ClosedLoopResult
+from lat_sim.errors import SimError
+from lat_sim.planners.converters import converter_for
+from lat_sim.planners.node_process import NodeProcess, ros_arguments, use_lockstep_profiles
+from lat_sim.planners.spec import DeclaredParameter, PlannerSpec, Reset
+from lat_sim.ros.lockstep_replay import CandidateFailedError, LockstepReplay, NodeCrashedError
+
+START_TIMEOUT_S = 60.0
+_SESSIONS = itertools.count()
+
+
+def worker_namespace(worker: int) -> str:
+    """A namespace no other worker, run or user on this domain has."""
+    return f"/lat_tuning_{os.getpid()}_{next(_SESSIONS)}_w{worker}"
+
+
+class PlannerSession:
+    """A planner node of a spec and its replay, in one namespace (module docstring)."""
+
+    def __init__(
+        self,
+        spec: PlannerSpec,
+        worker: int = 0,
+        params_file: str | Path | None = None,
+        domain_id: int | None = None,
+        start_timeout_s: float = START_TIMEOUT_S,
+    ) -> None:
+        self.spec = spec
+        self.namespace = worker_namespace(worker)
+        self.params_file = params_file
+        self.start_timeout_s = start_timeout_s
+        self.converter = converter_for(spec.output.type_name)
+        self.crashes = 0  # restarts after a crash, in all
+        use_lockstep_profiles()  # before the context's DDS participant exists
+        self._context = rclpy.context.Context()
+        rclpy.init(args=[], context=self._context, domain_id=domain_id)
+        self.replay = LockstepReplay(spec, self.namespace, self._context)
+        self._applied: dict[str, Any] = {}
+        try:
+            self.start()
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def command(self) -> list[str]:
+        return [*self.spec.command, *ros_arguments(self.namespace, self.params_file)]
+
+    def start(self) -> None:
+        """Start the node's process and wait for it; the fixed values set."""
+        self.stop_node()
+        try:
+            self.replay.process = NodeProcess(self.command)
+        except OSError as err:
+            raise SimError(f"planner spec {self.spec.source}: {err}") from err
+        self.replay.wait_for_planner(self.start_timeout_s)
+        self._applied = {}
+        if self.spec.fixed:
+            self.replay.set_planner_parameters(dict(self.spec.fixed))
+
+    def stop_node(self) -> None:
+        process, self.replay.process = self.replay.process, None
+        if process is not None:
+            process.close()
+
+    def declared_parameters(self) -> dict[str, DeclaredParameter]:
+        return self.replay.planner_declarations()
+
+    def apply(self, values: Mapping[str, Any]) -> None:
+        """Set a candidate's values (one atomic call; only what differs from the last)."""
+        changed = {k: v for k, v in values.items() if self._applied.get(k, object()) != v}
+        self.replay.set_planner_parameters(changed)
+        self._applied.update(changed)
+
+    def _replay(
+        self,
+        sections: Sequence[PreparedSection],
+        values: Mapping[str, Any],
+        rows: int | None,
+        on_section: Callable[[int], None] | None,
+    ) -> list[ClosedLoopResult]:
+        results = []
+        for index, section in enumerate(sections):
+            if index and self.spec.reset is Reset.RESTART:
+                self.start()
+            self.apply(values)
+            results.append(self.replay.run_section(section, self.converter, rows))
+            if on_section is not None:
+                on_section(index)
+        return results
+
+    def closed_loops(
+        self,
+        sections: Sequence[PreparedSection],
+        values: Mapping[str, Any] | None = None,
+        rows: int | None = None,
+        on_section: Callable[[int], None] | None = None,
+    ) -> list[ClosedLoopResult]:
+        """The closed loop of every section with the node at ``values`` (None: as it
+        started); a crash restarts the node and the candidate runs once more."""
+        values = dict(values or {})
+        for attempt in (1, 2):
+            try:
+                if self.spec.reset is Reset.RESTART:
+                    self.start()
+                return self._replay(sections, values, rows, on_section)
+            except NodeCrashedError:
+                self.crashes += 1
+                if attempt == 2:
+                    raise
+                self.start()
+        raise AssertionError("unreachable")
+
+    def evaluate(
+        self,
+        sections: Sequence[PreparedSection],
+        dcfp: DesiredCostFunctionParameters,
+        values: Mapping[str, Any] | None = None,
+        rows: int | None = None,
+    ) -> Evaluation:
+        """J of the node at ``values`` over ``sections`` (the JSON of ``evaluate``)."""
+        started = time.perf_counter()
+        results = self.closed_loops(sections, values, rows)
+        costs = [section_cost(s.name, r, dcfp) for s, r in zip(sections, results, strict=True)]
+        return total(costs, time.perf_counter() - started)
+
+    def close(self) -> None:
+        try:
+            self.stop_node()
+        finally:
+            try:
+                self.replay.destroy_node()
+            finally:
+                rclpy.try_shutdown(context=self._context)
+
+    def __enter__(self) -> PlannerSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+__all__ = ["CandidateFailedError", "NodeCrashedError", "PlannerSession", "worker_namespace"]
