@@ -37,6 +37,13 @@ def fail(prog: str, message: object, status: int = 1) -> NoReturn:
     raise SystemExit(status)
 
 
+def fail_lines(prog: str, messages: list[str], status: int = 1) -> NoReturn:
+    """Several problems found at once (a spec's keys): one ``prog: error:`` line each."""
+    for message in messages:
+        write_error(prog, message)
+    raise SystemExit(status)
+
+
 def warn(prog: str, message: object) -> None:
     """Print ``prog: warning: message`` as one line on stderr (the run goes on)."""
     sys.stderr.write(f"{prog}: warning: {one_line(message)}\n")

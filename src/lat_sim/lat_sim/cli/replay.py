@@ -1,4 +1,5 @@
-"""``lat_sim replay``: lock-step replay of bags through a running ``lat_planner`` node.
+"""``lat_sim replay``: lock-step replay of bags through a running ``lat_planner`` node,
+or (``--planner SPEC``) through any planner node that it starts and stops itself.
 
 Example (two shells, same ``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)::
 
@@ -17,12 +18,15 @@ in ``lat_planner.ros.topics``, is far smaller).
 
 from __future__ import annotations
 
+import argparse
 import functools
 import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from lat_planner.command_line import fail_lines
+from lat_planner.process_signals import TerminatedError, sigterm_raises, stop_status
 from rclpy.utilities import remove_ros_args
 
 from lat_sim.cli.arguments import (
@@ -35,6 +39,7 @@ from lat_sim.cli.arguments import (
 )
 from lat_sim.cli.evaluate import format_table
 from lat_sim.cli.ros_session import ros_session
+from lat_sim.closed_loop.evaluation import Evaluation
 from lat_sim.closed_loop.section import check_one_planner
 from lat_sim.data.inputs import load_drive_sections
 from lat_sim.errors import SimError
@@ -95,6 +100,18 @@ def build_parser(prog: str = PROG) -> OneLineArgumentParser:
         "its trajectory is <name>/trajectory, its parameters are checked",
     )
     parser.add_argument(
+        "--planner",
+        metavar="SPEC",
+        help="a planner spec (YAML, or a shipped one: lat_planner, pure_pursuit_example): "
+        "the node is started and stopped by the replay itself (docs/planner_spec.md)",
+    )
+    parser.add_argument(
+        "--params-file",
+        type=Path,
+        metavar="FILE",
+        help="with --planner: a ROS parameter file the node starts with (e.g. tuned.yaml)",
+    )
+    parser.add_argument(
         "--no-parameter-check",
         action="store_true",
         help="skip checking the planner's N, Ts and bounds",
@@ -107,6 +124,10 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     args = build_parser(prog).parse_args(remove_ros_args(full)[1:])
     if args.record is not None and args.record.exists():
         fail(prog, f"--record {args.record}: exists already, not overwriting", 2)
+    if args.planner is not None:
+        return replay_planner(args, prog)
+    if args.params_file is not None:
+        fail(prog, "--params-file goes with --planner (a running planner has its own)", 2)
     from lat_sim.ros import sim_node
 
     try:
@@ -126,11 +147,61 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
         if not args.no_parameter_check:
             node.check_planner_parameters(None, sections[0], args.connect_timeout)
         result = sim_node.replay(node, sections, args.dcfp, args.timeout, args.rate, args.max_steps)
-    if args.json:
+    print_result(result, args.json, "lock-step ROS replay")
+    return 0
+
+
+def print_result(result: Evaluation, as_json: bool, what: str) -> None:
+    if as_json:
         print(json.dumps(result.as_json()))
     else:
         print(format_table(result))
-        print(f"({result.wall_time_s:.2f} s, lock-step ROS replay)", file=sys.stderr)
+        print(f"({result.wall_time_s:.2f} s, {what})", file=sys.stderr)
+
+
+def replay_planner(args: argparse.Namespace, prog: str) -> int:
+    """``--planner SPEC``: the node started, replayed through and stopped here."""
+    from lat_sim.planners.converters import is_known_output_type
+    from lat_sim.planners.spec import SpecError, resolve_spec
+
+    refused = [
+        option
+        for option, given in (
+            ("--record", args.record is not None),
+            ("--rate", args.rate is not None),
+            ("--planner-node", args.planner_node != "lat_planner"),
+        )
+        if given
+    ]
+    if refused:
+        fail(prog, f"{', '.join(refused)} cannot go with --planner (the spec says the node)", 2)
+    if args.params_file is not None and not args.params_file.is_file():
+        fail(prog, f"--params-file {args.params_file}: no such file", 2)
+    try:
+        spec = resolve_spec(args.planner, is_known_output_type)
+        sections = load_drive_sections(args.bags, functools.partial(warn, prog))
+        for section in sections:
+            if section.geometry is None:
+                raise SimError(
+                    f"section {section.name!r} has no geometry (centre line and lane "
+                    "estimates) for a replay: replay the bag, or prepare it again"
+                )
+    except SpecError as err:
+        fail_lines(prog, [f"{err.source}: {p}" for p in err.problems], 2)
+    except SimError as err:
+        fail(prog, str(err))
+    from lat_sim.ros.planner_session import PlannerSession
+
+    with sigterm_raises():
+        try:
+            with PlannerSession(spec, params_file=args.params_file) as session:
+                result = session.evaluate(sections, args.dcfp, rows=args.max_steps)
+        except SimError as err:
+            fail(prog, str(err))
+        except (KeyboardInterrupt, TerminatedError) as stop:
+            word, status = stop_status(stop)
+            fail(prog, f"{word}; the planner node is stopped, nothing was printed", status)
+    print_result(result, args.json, f"lock-step replay through {spec.node}")
     return 0
 
 

@@ -24,6 +24,7 @@ from typing import Any
 import rclpy
 from lat_planner.weights import DesiredCostFunctionParameters
 
+from lat_sim.closed_loop.cost import settle_rows
 from lat_sim.closed_loop.evaluation import Evaluation, section_cost, total
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult
@@ -52,8 +53,11 @@ class PlannerSession:
         params_file: str | Path | None = None,
         domain_id: int | None = None,
         start_timeout_s: float = START_TIMEOUT_S,
+        settle_s: float = 0.0,
     ) -> None:
+        """``settle_s``: the first seconds of every section that J leaves out (they run)."""
         self.spec = spec
+        self.settle_s = settle_s
         self.namespace = worker_namespace(worker)
         self.params_file = params_file
         self.start_timeout_s = start_timeout_s
@@ -149,7 +153,10 @@ class PlannerSession:
         """J of the node at ``values`` over ``sections`` (the JSON of ``evaluate``)."""
         started = time.perf_counter()
         results = self.closed_loops(sections, values, rows)
-        costs = [section_cost(s.name, r, dcfp) for s, r in zip(sections, results, strict=True)]
+        costs = [
+            section_cost(s.name, r, dcfp, settle_rows(self.settle_s, s.ts))
+            for s, r in zip(sections, results, strict=True)
+        ]
         return total(costs, time.perf_counter() - started)
 
     def close(self) -> None:

@@ -97,7 +97,30 @@ def build_parser() -> OneLineArgumentParser:
         "wins held out; always in tuned_scheduled.yaml); runs after the single tuning",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    group = parser.add_argument_group("another planner node (docs/planner_spec.md)")
+    group.add_argument(
+        "--planner",
+        metavar="SPEC",
+        help="tune this planner node's own parameters through its spec (YAML, or a shipped "
+        "one: lat_planner, pure_pursuit_example) instead of lat_planner's CFP",
+    )
+    group.add_argument(
+        "--budget",
+        type=_positive_int,
+        metavar="N",
+        help="with --planner: candidates to evaluate (the node's defaults come on top)",
+    )
     return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
 
 
 def _kmh_list(text: str) -> tuple[float, ...]:
@@ -277,7 +300,12 @@ def check_before_tuning(
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(given)
+    if args.planner is not None:
+        return _main_planner(parser, args, given)
+    if args.budget is not None:
+        parser.error("--budget goes with --planner (lat_planner's CFP search: --maxiter)")
     try:
         dcfp = dcfp_argument(args.dcfp)
         settings = search_settings(args)
@@ -317,6 +345,30 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"complete generation is in {args.out / FILE_NAME}: --resume continues",
             status,
         )
+
+
+def _main_planner(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, argv: Sequence[str]
+) -> int:
+    """``--planner``: the checks of tune's general options, then lat_tuner.cli.tune_planner."""
+    from lat_tuner.cli.tune_planner import check_planner_options, main_planner
+
+    try:
+        check_planner_options(argv, args)
+        args.dcfp_value = dcfp_argument(args.dcfp)
+        if args.test_fraction is not None:
+            check_test_fraction(args.test_fraction)
+    except (ValueError, ParameterError, TunerError) as err:
+        parser.error(str(err))
+    check_out_folder(parser, args.out)
+    try:
+        with folder_lock(args.out, PROG), sigterm_raises():
+            return main_planner(args)
+    except SimError as err:
+        fail(PROG, str(err))
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, f"{word}; the trials so far are in {args.out}: --resume continues", status)
 
 
 def run(
