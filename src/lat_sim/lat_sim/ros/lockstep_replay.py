@@ -66,7 +66,10 @@ RELIABLE = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-FIRST_STEP_TIMEOUT_S = 30.0  # the first step of a node may compile, load, warm up
+# The first step of a node may compile, load, warm up: up to FIRST_STEP_FACTOR times the
+# spec's timeout_s, at most FIRST_STEP_TIMEOUT_S (and never less than timeout_s).
+FIRST_STEP_TIMEOUT_S = 30.0
+FIRST_STEP_FACTOR = 6.0
 RESEND_AFTER_S = 0.5  # the first step of a young connection is sent again after this
 LANE_ACK_TIMEOUT_S = 5.0
 

@@ -22,7 +22,7 @@ import numpy as np
 from lat_planner.errors import ParameterError
 from lat_planner.process_signals import TerminatedError, sigterm_raises, stop_status
 from lat_planner.weights import DesiredCostFunctionParameters
-from lat_sim.cli.arguments import OneLineArgumentParser, fail, warn
+from lat_sim.cli.arguments import OneLineArgumentParser, fail, positive_int, warn
 from lat_sim.closed_loop.ride_limits import RideLimit
 from lat_sim.errors import SimError
 from lat_sim.output_files import OutputFolderError, folder_lock
@@ -106,21 +106,11 @@ def build_parser() -> OneLineArgumentParser:
     )
     group.add_argument(
         "--budget",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="with --planner: candidates to evaluate (the node's defaults come on top)",
     )
     return parser
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 def _kmh_list(text: str) -> tuple[float, ...]:
@@ -303,7 +293,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     given = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(given)
     if args.planner is not None:
-        return _main_planner(parser, args, given)
+        from lat_tuner.cli.tune_planner import tune_planner
+
+        return tune_planner(parser, args, given)
     if args.budget is not None:
         parser.error("--budget goes with --planner (lat_planner's CFP search: --maxiter)")
     try:
@@ -345,30 +337,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"complete generation is in {args.out / FILE_NAME}: --resume continues",
             status,
         )
-
-
-def _main_planner(
-    parser: argparse.ArgumentParser, args: argparse.Namespace, argv: Sequence[str]
-) -> int:
-    """``--planner``: the checks of tune's general options, then lat_tuner.cli.tune_planner."""
-    from lat_tuner.cli.tune_planner import check_planner_options, main_planner
-
-    try:
-        check_planner_options(argv, args)
-        args.dcfp_value = dcfp_argument(args.dcfp)
-        if args.test_fraction is not None:
-            check_test_fraction(args.test_fraction)
-    except (ValueError, ParameterError, TunerError) as err:
-        parser.error(str(err))
-    check_out_folder(parser, args.out)
-    try:
-        with folder_lock(args.out, PROG), sigterm_raises():
-            return main_planner(args)
-    except SimError as err:
-        fail(PROG, str(err))
-    except (KeyboardInterrupt, TerminatedError) as stop:
-        word, status = stop_status(stop)
-        fail(PROG, f"{word}; the trials so far are in {args.out}: --resume continues", status)
 
 
 def run(

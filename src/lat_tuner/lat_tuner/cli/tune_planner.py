@@ -13,16 +13,18 @@ from collections.abc import Sequence
 from typing import Any
 
 from lat_planner.command_line import fail_lines
-from lat_planner.process_signals import TerminatedError, stop_status
+from lat_planner.errors import ParameterError
+from lat_planner.process_signals import TerminatedError, sigterm_raises, stop_status
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import fail, warn
 from lat_sim.closed_loop.evaluation import Evaluation
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.errors import SimError
+from lat_sim.output_files import folder_lock
 from lat_sim.planners.converters import is_known_output_type
 from lat_sim.planners.spec import PlannerSpec, SpecError, resolve_spec
 
-from lat_tuner.data import TuningData, load_tuning_data
+from lat_tuner.data import TuningData, check_test_fraction, load_tuning_data
 from lat_tuner.errors import TunerError
 
 PROG = "lat_tuner tune"
@@ -55,6 +57,31 @@ def check_planner_options(argv: Sequence[str], args: argparse.Namespace) -> None
 
 def _split_names(sections: Sequence[PreparedSection]) -> list[str]:
     return [s.name for s in sections]
+
+
+def tune_planner(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, argv: Sequence[str]
+) -> int:
+    """``tune --planner``: tune's general checks, then :func:`main_planner` under the lock
+    of ``--out``."""
+    from lat_tuner.cli.arguments import check_out_folder, dcfp_argument
+
+    try:
+        check_planner_options(argv, args)
+        args.dcfp_value = dcfp_argument(args.dcfp)
+        if args.test_fraction is not None:
+            check_test_fraction(args.test_fraction)
+    except (ValueError, ParameterError, TunerError) as err:
+        parser.error(str(err))
+    check_out_folder(parser, args.out)
+    try:
+        with folder_lock(args.out, PROG), sigterm_raises():
+            return main_planner(args)
+    except SimError as err:
+        fail(PROG, str(err))
+    except (KeyboardInterrupt, TerminatedError) as stop:
+        word, status = stop_status(stop)
+        fail(PROG, f"{word}; the trials so far are in {args.out}: --resume continues", status)
 
 
 def main_planner(args: argparse.Namespace) -> int:
