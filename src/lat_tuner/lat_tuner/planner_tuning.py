@@ -23,14 +23,14 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import optuna
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluation import Evaluation
 from lat_sim.closed_loop.section import PreparedSection
+from lat_sim.planners.failures import CandidateFailedError, NodeCrashedError
 from lat_sim.planners.spec import PlannerSpec, Scale, SearchParameter, search_space
-from lat_sim.ros.planner_session import CandidateFailedError, NodeCrashedError, PlannerSession
 from optuna.distributions import BaseDistribution, FloatDistribution, IntDistribution
 from optuna.storages import JournalStorage
 from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
@@ -42,6 +42,22 @@ JOURNAL = "trials.journal"
 STUDY = "lat_tuning"
 MAX_CRASHES_IN_A_ROW = 3
 BASELINE = "baseline"
+
+
+class CandidateEvaluator(Protocol):
+    """A worker (:class:`lat_sim.ros.planner_session.PlannerSession`): a planner node of
+    ``spec`` and its replay."""
+
+    spec: PlannerSpec
+
+    def declared_parameters(self) -> Mapping[str, Any]: ...
+
+    def evaluate(
+        self,
+        sections: Sequence[PreparedSection],
+        dcfp: DesiredCostFunctionParameters,
+        values: Mapping[str, Any] | None = None,
+    ) -> Evaluation: ...
 
 
 @dataclass
@@ -141,7 +157,7 @@ class CandidateRunner:
 
     def __init__(
         self,
-        sessions: Sequence[PlannerSession],
+        sessions: Sequence[CandidateEvaluator],
         sections: Sequence[PreparedSection],
         dcfp: DesiredCostFunctionParameters,
     ) -> None:
@@ -151,7 +167,7 @@ class CandidateRunner:
         self._pool = ThreadPoolExecutor(max_workers=len(self.sessions))
         self.cancel = threading.Event()
 
-    def evaluate(self, session: PlannerSession, values: Mapping[str, Any]) -> Evaluation:
+    def evaluate(self, session: CandidateEvaluator, values: Mapping[str, Any]) -> Evaluation:
         return session.evaluate(self.sections, self.dcfp, values)
 
     def batch(
@@ -159,7 +175,7 @@ class CandidateRunner:
     ) -> list[Evaluation | CandidateFailedError]:
         """Each candidate on its own worker, in parallel; an evaluation or the failure."""
 
-        def one(session: PlannerSession, values: Mapping[str, Any]) -> Any:
+        def one(session: CandidateEvaluator, values: Mapping[str, Any]) -> Any:
             try:
                 return self.evaluate(session, values)
             except CandidateFailedError as err:
@@ -176,7 +192,7 @@ class CandidateRunner:
 
 
 def stateful_check(
-    session: PlannerSession,
+    session: CandidateEvaluator,
     sections: Sequence[PreparedSection],
     dcfp: DesiredCostFunctionParameters,
 ) -> str | None:
@@ -196,7 +212,7 @@ def stateful_check(
 
 def run_search(
     spec: PlannerSpec,
-    sessions: Sequence[PlannerSession],
+    sessions: Sequence[CandidateEvaluator],
     train: Sequence[PreparedSection],
     dcfp: DesiredCostFunctionParameters,
     budget: int,

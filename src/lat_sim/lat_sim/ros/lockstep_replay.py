@@ -50,6 +50,7 @@ from lat_sim.planners.converters import (
     VehicleAtStep,
     checked_command,
 )
+from lat_sim.planners.failures import CandidateFailedError, NodeCrashedError
 from lat_sim.planners.node_process import NodeProcess
 from lat_sim.planners.spec import (
     DeclaredParameter,
@@ -72,15 +73,6 @@ FIRST_STEP_TIMEOUT_S = 30.0
 FIRST_STEP_FACTOR = 6.0
 RESEND_AFTER_S = 0.5  # the first step of a young connection is sent again after this
 LANE_ACK_TIMEOUT_S = 5.0
-
-
-class CandidateFailedError(SimError):
-    """A candidate could not be evaluated: no output, a command that is not finite, a
-    parameter set the node refused (``reason`` is the one line)."""
-
-
-class NodeCrashedError(CandidateFailedError):
-    """The planner node's process ended during a replay."""
 
 
 def message_class(type_name: str) -> type:
@@ -354,9 +346,9 @@ class LockstepReplay(Node):
         where = f"section {section.name!r}, step {k}"
         motion = self._publish_step(section, k, state)
         stamp_ns = int(motion.stamp_ns)
-        timeout_s = (
-            max(FIRST_STEP_TIMEOUT_S, self.spec.timeout_s) if self.young else (self.spec.timeout_s)
-        )
+        timeout_s = self.spec.timeout_s
+        if self.young:
+            timeout_s = max(timeout_s, min(FIRST_STEP_TIMEOUT_S, FIRST_STEP_FACTOR * timeout_s))
         now = time.monotonic()
         deadline, resend = now + timeout_s, now + RESEND_AFTER_S
         while True:

@@ -30,9 +30,10 @@ from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult
 from lat_sim.errors import SimError
 from lat_sim.planners.converters import converter_for
+from lat_sim.planners.failures import CandidateFailedError, NodeCrashedError
 from lat_sim.planners.node_process import NodeProcess, ros_arguments, use_lockstep_profiles
 from lat_sim.planners.spec import DeclaredParameter, PlannerSpec, Reset
-from lat_sim.ros.lockstep_replay import CandidateFailedError, LockstepReplay, NodeCrashedError
+from lat_sim.ros.lockstep_replay import LockstepReplay
 
 START_TIMEOUT_S = 60.0
 _SESSIONS = itertools.count()
@@ -58,7 +59,7 @@ class PlannerSession:
         """``settle_s``: the first seconds of every section that J leaves out (they run)."""
         self.spec = spec
         self.settle_s = settle_s
-        self.namespace = worker_namespace(worker)
+        self.worker = worker
         self.params_file = params_file
         self.start_timeout_s = start_timeout_s
         self.converter = converter_for(spec.output.type_name)
@@ -66,7 +67,7 @@ class PlannerSession:
         use_lockstep_profiles()  # before the context's DDS participant exists
         self._context = rclpy.context.Context()
         rclpy.init(args=[], context=self._context, domain_id=domain_id)
-        self.replay = LockstepReplay(spec, self.namespace, self._context)
+        self.replay: LockstepReplay | None = None
         self._applied: dict[str, Any] = {}
         try:
             self.start()
@@ -75,33 +76,50 @@ class PlannerSession:
             raise
 
     @property
-    def command(self) -> list[str]:
-        return [*self.spec.command, *ros_arguments(self.namespace, self.params_file)]
+    def namespace(self) -> str:
+        return self.live.get_namespace()
+
+    @property
+    def live(self) -> LockstepReplay:
+        if self.replay is None:
+            raise SimError(f"planner session of {self.spec.node} is closed")
+        return self.replay
 
     def start(self) -> None:
-        """Start the node's process and wait for it; the fixed values set."""
+        """Start the node's process and wait for it; the fixed values set. Every start is
+        in a namespace of its own, with a replay node of its own: a crashed node's readers
+        stay in DDS's discovery for seconds, and a writer that matched them would wait
+        for their acknowledgement."""
         self.stop_node()
+        self.replay = LockstepReplay(self.spec, worker_namespace(self.worker), self._context)
+        command = [*self.spec.command, *ros_arguments(self.namespace, self.params_file)]
         try:
-            self.replay.process = NodeProcess(self.command)
+            self.replay.process = NodeProcess(command)
         except OSError as err:
             raise SimError(f"planner spec {self.spec.source}: {err}") from err
         self.replay.wait_for_planner(self.start_timeout_s)
         self._applied = {}
         if self.spec.fixed:
-            self.replay.set_planner_parameters(dict(self.spec.fixed))
+            self.live.set_planner_parameters(dict(self.spec.fixed))
 
     def stop_node(self) -> None:
-        process, self.replay.process = self.replay.process, None
-        if process is not None:
-            process.close()
+        """Stop the node's process and remove its replay node."""
+        replay, self.replay = self.replay, None
+        if replay is None:
+            return
+        try:
+            if replay.process is not None:
+                replay.process.close()
+        finally:
+            replay.destroy_node()
 
     def declared_parameters(self) -> dict[str, DeclaredParameter]:
-        return self.replay.planner_declarations()
+        return self.live.planner_declarations()
 
     def apply(self, values: Mapping[str, Any]) -> None:
         """Set a candidate's values (one atomic call; only what differs from the last)."""
         changed = {k: v for k, v in values.items() if self._applied.get(k, object()) != v}
-        self.replay.set_planner_parameters(changed)
+        self.live.set_planner_parameters(changed)
         self._applied.update(changed)
 
     def _replay(
@@ -116,7 +134,7 @@ class PlannerSession:
             if index and self.spec.reset is Reset.RESTART:
                 self.start()
             self.apply(values)
-            results.append(self.replay.run_section(section, self.converter, rows))
+            results.append(self.live.run_section(section, self.converter, rows))
             if on_section is not None:
                 on_section(index)
         return results
@@ -133,15 +151,19 @@ class PlannerSession:
         values = dict(values or {})
         for attempt in (1, 2):
             try:
-                if self.spec.reset is Reset.RESTART:
+                if self.spec.reset is Reset.RESTART or not self._node_alive():
                     self.start()
                 return self._replay(sections, values, rows, on_section)
             except NodeCrashedError:
                 self.crashes += 1
+                self.start()  # the next candidate (or this one's retry) finds a node
                 if attempt == 2:
                     raise
-                self.start()
         raise AssertionError("unreachable")
+
+    def _node_alive(self) -> bool:
+        replay = self.replay
+        return replay is not None and replay.process is not None and replay.process.poll() is None
 
     def evaluate(
         self,
@@ -163,10 +185,7 @@ class PlannerSession:
         try:
             self.stop_node()
         finally:
-            try:
-                self.replay.destroy_node()
-            finally:
-                rclpy.try_shutdown(context=self._context)
+            rclpy.try_shutdown(context=self._context)
 
     def __enter__(self) -> PlannerSession:
         return self

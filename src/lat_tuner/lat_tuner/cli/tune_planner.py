@@ -116,12 +116,9 @@ def main_planner(args: argparse.Namespace) -> int:
             best = progress.best = min(progress.best, trial.cost or math.inf)
             progress.set_postfix(best_J=f"{best:.4g}", trial=trial.number)
 
-    from lat_sim.ros.planner_session import PlannerSession
-
     sessions: list[Any] = []
     try:
-        for worker in range(workers):  # started here, in the main thread (see node_process)
-            sessions.append(PlannerSession(spec, worker, settle_s=args.settle))
+        start_sessions(spec, workers, args.settle, sessions)
         search = run_search(
             spec, sessions, data.train, dcfp, args.budget, args.seed, args.out,
             resume=args.resume, on_trial=on_trial,
@@ -158,6 +155,16 @@ def main_planner(args: argparse.Namespace) -> int:
         fail(PROG, f"tuning done but writing the report failed: {err}; --resume writes it")
     _print_summary(report)
     return 0
+
+
+def start_sessions(spec: PlannerSpec, workers: int, settle_s: float, into: list[Any]) -> None:
+    """One started node and its replay per worker, appended to ``into`` as each comes up
+    (so a failure closes those already started). Started here, in the main thread: a
+    node process dies with the thread that started it (lat_sim.planners.node_process)."""
+    from lat_sim.ros.planner_session import PlannerSession
+
+    for worker in range(workers):
+        into.append(PlannerSession(spec, worker, settle_s=settle_s))
 
 
 def _progress(args: argparse.Namespace, spec: PlannerSpec) -> Any:
