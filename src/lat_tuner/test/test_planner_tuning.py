@@ -118,7 +118,7 @@ def test_three_crashes_in_a_row_stop_the_run_and_resume_continues(tmp_path: Path
         if crashing["on"] and values != {"gain": 1.0, "points": 1}:
             raise NodeCrashedError("the planner node's process ended (exit 3)")
 
-    with pytest.raises(TunerError, match="crashed on 3 candidates in a row.*--resume"):
+    with pytest.raises(TunerError, match=r"crashed on 3 candidates in a row.*--resume"):
         run_search(SPEC, [FakeWorker(crash)], SECTIONS, DCFP, 10, 2, tmp_path)
     crashing["on"] = False
     search = run_search(SPEC, [FakeWorker(crash)], SECTIONS, DCFP, 10, 2, tmp_path, resume=True)
@@ -152,5 +152,5 @@ def test_defaults_outside_the_ranges_are_refused(tmp_path: Path) -> None:
         "gain": DeclaredParameter("gain", ParameterKind.DOUBLE, 50.0),
         "points": DeclaredParameter("points", ParameterKind.INTEGER, 1, 1.0, 5.0),
     }
-    with pytest.raises(TunerError, match="defaults are outside the spec's ranges: gain=50.0"):
+    with pytest.raises(TunerError, match=r"defaults are outside the spec's ranges: gain=50\.0"):
         run_search(SPEC, [worker], SECTIONS, DCFP, 2, 1, tmp_path)

@@ -7,7 +7,7 @@ import importlib
 import math
 import sys
 from pathlib import Path
-from types import SimpleNamespace as NS
+from types import SimpleNamespace as Msg
 
 import numpy as np
 import pytest
@@ -30,8 +30,8 @@ from lat_sim.planners.converters import (
 VEHICLE = VehicleAtStep(0, 10.0, 5.0, 0.3, 20.0, 0.001, 0.0)
 
 
-def _twist(vx: float, wz: float) -> NS:
-    return NS(twist=NS(linear=NS(x=vx), angular=NS(z=wz)))
+def _twist(vx: float, wz: float) -> Msg:
+    return Msg(twist=Msg(linear=Msg(x=vx), angular=Msg(z=wz)))
 
 
 def test_a_twist_gives_angular_over_linear_speed() -> None:
@@ -43,22 +43,22 @@ def test_a_twist_gives_angular_over_linear_speed() -> None:
         twist_stamped(_twist(0.0, 0.2), stopped)
 
 
-def _point(kappa: float, rate: float, accel: list[float]) -> NS:
-    return NS(positions=[kappa], velocities=[rate], accelerations=accel)
+def _point(kappa: float, rate: float, accel: list[float]) -> Msg:
+    return Msg(positions=[kappa], velocities=[rate], accelerations=accel)
 
 
 def test_this_projects_plan_gives_its_first_input() -> None:
-    msg = NS(joint_names=["curvature"], points=[_point(0.002, 0.01, [0.5]), _point(0, 0, [])])
+    msg = Msg(joint_names=["curvature"], points=[_point(0.002, 0.01, [0.5]), _point(0, 0, [])])
     assert joint_trajectory(msg, VEHICLE) == Command(0.002, 0.5)
-    no_input = NS(joint_names=["curvature"], points=[_point(0.002, 0.01, [])])
+    no_input = Msg(joint_names=["curvature"], points=[_point(0.002, 0.01, [])])
     assert joint_trajectory(no_input, VEHICLE) == Command(0.002, None)
     with pytest.raises(ConverterError, match="joint 'curvature'"):
-        joint_trajectory(NS(joint_names=["steer"], points=[]), VEHICLE)
+        joint_trajectory(Msg(joint_names=["steer"], points=[]), VEHICLE)
 
 
-def _path(points: np.ndarray, frame: str) -> NS:
-    poses = [NS(pose=NS(position=NS(x=float(x), y=float(y)))) for x, y in points]
-    return NS(header=NS(frame_id=frame), poses=poses)
+def _path(points: np.ndarray, frame: str) -> Msg:
+    poses = [Msg(pose=Msg(position=Msg(x=float(x), y=float(y)))) for x, y in points]
+    return Msg(header=Msg(frame_id=frame), poses=poses)
 
 
 @pytest.mark.parametrize("radius", [50.0, -200.0, 1000.0])
@@ -133,7 +133,7 @@ def test_a_package_adds_its_own_converter_through_the_entry_point_group(
     importlib.invalidate_caches()
     assert is_known_output_type("my_msgs/msg/Steering")
     convert = converter_for("my_msgs/msg/Steering")
-    command = convert(NS(steering_angle=math.atan(2.8 / 100.0)), VEHICLE)
+    command = convert(Msg(steering_angle=math.atan(2.8 / 100.0)), VEHICLE)
     assert command.curvature == pytest.approx(0.01)
     sys.modules.pop("steering_converter", None)
 

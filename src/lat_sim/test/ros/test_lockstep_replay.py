@@ -123,7 +123,7 @@ def test_a_nan_command_fails_the_candidate_by_name(
     from lat_sim.planners.failures import CandidateFailedError
 
     session = session_of(_spec(tmp_path, "not_finite"))
-    with pytest.raises(CandidateFailedError, match="step 0.*the command is not finite"):
+    with pytest.raises(CandidateFailedError, match=r"step 0.*the command is not finite"):
         session.evaluate([comma_section], dcfp, rows=5)
 
 
@@ -133,7 +133,7 @@ def test_a_refused_candidate_carries_the_nodes_reason(
     from lat_sim.planners.failures import CandidateFailedError
 
     session = session_of(_spec(tmp_path, "good"))
-    with pytest.raises(CandidateFailedError, match="refused gain=9.0: gain above 5 oscillates"):
+    with pytest.raises(CandidateFailedError, match=r"refused gain=9\.0: gain above 5 oscillates"):
         session.evaluate([comma_section], dcfp, {"gain": 9.0}, rows=5)
     fine = session.evaluate([comma_section], dcfp, {"gain": 2.0}, rows=5)
     assert fine.total_cost > 0
