@@ -5,6 +5,7 @@ parameter file loads into a planner with exactly its values."""
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
@@ -45,14 +46,14 @@ def test_ros_backend_with_two_pairs_equals_in_process(sections: list) -> None:
     backend = RosBackend(sections, dcfp, workers=2)
     try:
         # Two pairs really run: two planner processes, each in its own namespace.
-        assert len(backend.pairs) == 2
-        assert len({process.pid for process, _, _ in backend.pairs}) == 2
-        assert [name for _, _, name in backend.pairs] == [
-            "/lat_tuner_w0/lat_planner",
-            "/lat_tuner_w1/lat_planner",
-        ]
+        assert len(backend.sessions) == 2
+        processes = [s.replay.process for s in backend.sessions]
+        assert len({process.pid for process in processes}) == 2
+        names = [s.node_name for s in backend.sessions]
+        assert len(set(names)) == 2 and all(n.endswith("/lat_planner") for n in names)
+        assert [n.split("/")[1].rsplit("_", 1)[-1] for n in names] == ["w0", "w1"]
         got = backend.costs(rows)
-        assert all(process.poll() is None for process, _, _ in backend.pairs)
+        assert all(s.replay.process.poll() is None for s in backend.sessions)
     finally:
         backend.close()
     # ROS == offline (1e-3 relative in J); measured here: about 1e-4 (the planner's
@@ -95,7 +96,7 @@ def test_ctrl_c_stops_a_ros_evaluation_within_two_seconds(sections: list) -> Non
         with pytest.raises(KeyboardInterrupt):
             backend.costs(rows)  # 8 candidates: many seconds of replays
         stopped = time.monotonic() - started
-        assert all(process.poll() is None for process, _, _ in backend.pairs)
+        assert all(s.replay.process.poll() is None for s in backend.sessions)
     finally:
         signal.signal(signal.SIGINT, previous)
         backend.close()
@@ -233,6 +234,8 @@ def test_tune_validate_ros_replays_the_tuned_planner_through_a_node(
     )
     assert result.returncode == 0, result.stderr
     validation = json.loads((out / "report.json").read_text())["ros_validation"]
-    assert validation["sections"] == 1 and validation["node"] == "/lat_tuner_w0/lat_planner"
+    # a namespace of its own: this run's (pid), this start's and the worker's
+    node = validation["node"]
+    assert validation["sections"] == 1 and re.fullmatch(r"/lat_tuning_\d+_\d+_w0/lat_planner", node)
     assert validation["relative_difference"] <= 1e-3
-    assert "planner node /lat_tuner_w0/lat_planner: J =" in result.stdout
+    assert f"planner node {node}: J =" in result.stdout

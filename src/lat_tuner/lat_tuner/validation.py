@@ -43,7 +43,7 @@ def validate_over_ros(
     sections: Sequence[PreparedSection],
     cfp: CostFunctionParameters,
     dcfp: DesiredCostFunctionParameters,
-    timeout_s: float = 20.0,
+    timeout_s: float = 5.0,
 ) -> RosValidation:
     """J of ``cfp`` over ``sections`` through a planner node and offline; raise
     :class:`RosValidationError` if they differ by more than the contract."""
@@ -51,7 +51,7 @@ def validate_over_ros(
 
     backend = RosBackend(sections, dcfp, workers=1, timeout_s=timeout_s)
     try:
-        node = backend.pairs[0][2]
+        node = backend.sessions[0].node_name
         ros_cost = float(backend.costs(np.array([cfp.as_tuple()]))[0])
     finally:
         backend.close()

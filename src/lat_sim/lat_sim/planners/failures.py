@@ -14,3 +14,12 @@ class CandidateFailedError(SimError):
 
 class NodeCrashedError(CandidateFailedError):
     """The planner node's process ended during a replay."""
+
+
+class CandidateRefusedError(CandidateFailedError):
+    """The node's parameter callback refused the candidate's values (its reason)."""
+
+
+class ReplayCancelledError(SimError):
+    """The replay was cancelled (Ctrl-C, or the session's ``cancel`` set by another
+    thread); not a failure of the candidate."""

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import threading
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -50,7 +51,12 @@ from lat_sim.planners.converters import (
     VehicleAtStep,
     checked_command,
 )
-from lat_sim.planners.failures import CandidateFailedError, NodeCrashedError
+from lat_sim.planners.failures import (
+    CandidateFailedError,
+    CandidateRefusedError,
+    NodeCrashedError,
+    ReplayCancelledError,
+)
 from lat_sim.planners.node_process import NodeProcess
 from lat_sim.planners.spec import (
     DeclaredParameter,
@@ -73,6 +79,7 @@ FIRST_STEP_TIMEOUT_S = 30.0
 FIRST_STEP_FACTOR = 6.0
 RESEND_AFTER_S = 0.5  # the first step of a young connection is sent again after this
 LANE_ACK_TIMEOUT_S = 5.0
+SPIN_SLICE_S = 0.1  # the longest wait without looking at ``cancel`` and the process
 
 
 def message_class(type_name: str) -> type:
@@ -121,9 +128,17 @@ class LockstepReplay(Node):
     methods are named so that none shadows rclpy's ``Node`` (``_parameters``, ``_clock``,
     ``wait_for_node`` and ``set_parameters`` are rclpy's)."""
 
-    def __init__(self, spec: PlannerSpec, namespace: str, context: Any) -> None:
+    def __init__(
+        self,
+        spec: PlannerSpec,
+        namespace: str,
+        context: Any,
+        cancel: threading.Event | None = None,
+    ) -> None:
+        """``cancel``: set by another thread, the replay stops at its next wait."""
         super().__init__("lat_tuning_replay", namespace=namespace, context=context)
         self.spec = spec
+        self.cancel = cancel or threading.Event()
         inputs = spec.inputs
         path_cls, odom_cls = (
             message_class("nav_msgs/msg/Path"),
@@ -262,7 +277,7 @@ class LockstepReplay(Node):
         if not result.successful:
             shown = ", ".join(f"{k}={v!r}" for k, v in values.items())
             reason = result.reason or "no reason given"
-            raise CandidateFailedError(f"node {self.node_fqn} refused {shown}: {reason}")
+            raise CandidateRefusedError(f"node {self.node_fqn} refused {shown}: {reason}")
 
     # -- the step protocol -------------------------------------------------------------
 
@@ -364,7 +379,10 @@ class LockstepReplay(Node):
                 self._publish_step(section, k, state)
                 resend = now + RESEND_AFTER_S
             self.check_alive(where)
-            self.spin_for(min(deadline, resend if self.young else deadline) - now)
+            if self.cancel.is_set():
+                raise ReplayCancelledError(f"interrupted at {where}")
+            wake = min(deadline, resend if self.young else deadline, now + SPIN_SLICE_S)
+            self.spin_for(wake - now)
         self.young = False
         vehicle = VehicleAtStep(
             stamp_ns, float(motion.x_m), float(motion.y_m), float(motion.yaw_rad),

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -63,6 +65,7 @@ class PlannerSession:
         self.params_file = params_file
         self.start_timeout_s = start_timeout_s
         self.converter = converter_for(spec.output.type_name)
+        self.cancel = threading.Event()  # set by another thread: the replay stops
         self.crashes = 0  # restarts after a crash, in all
         use_lockstep_profiles()  # before the context's DDS participant exists
         self._context = rclpy.context.Context()
@@ -80,6 +83,20 @@ class PlannerSession:
         return self.live.get_namespace()
 
     @property
+    def node_name(self) -> str:
+        """The planner node's fully qualified name (of its current start)."""
+        return self.live.node_fqn
+
+    def interrupt_node(self) -> None:
+        """SIGINT to the node's process group, not waiting (:meth:`close` waits)."""
+        replay = self.replay
+        if replay is not None and replay.process is not None and replay.process.poll() is None:
+            try:
+                os.killpg(replay.process.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+
+    @property
     def live(self) -> LockstepReplay:
         if self.replay is None:
             raise SimError(f"planner session of {self.spec.node} is closed")
@@ -91,7 +108,8 @@ class PlannerSession:
         stay in DDS's discovery for seconds, and a writer that matched them would wait
         for their acknowledgement."""
         self.stop_node()
-        self.replay = LockstepReplay(self.spec, worker_namespace(self.worker), self._context)
+        namespace = worker_namespace(self.worker)
+        self.replay = LockstepReplay(self.spec, namespace, self._context, self.cancel)
         command = [*self.spec.command, *ros_arguments(self.namespace, self.params_file)]
         try:
             self.replay.process = NodeProcess(command)

@@ -590,10 +590,7 @@ class SimNode(Node):
         used_lane = values.get(cycle_status.LANE_STAMP)
         rate_source = values.get(cycle_status.CURVATURE_RATE_SOURCE)
         if used_lane != stamp_text(lane_ns):
-            problems.append(
-                f"it used the lane estimate of {used_lane}, "
-                f"not {stamp_text(lane_ns)}"
-            )
+            problems.append(f"it used the lane estimate of {used_lane}, not {stamp_text(lane_ns)}")
         if rate_source != CurvatureRateSource.ACCEL.value:
             problems.append(f"kappa_dot came from {rate_source}, not accel")
         return problems
