@@ -23,12 +23,18 @@ from typing import Any
 import yaml
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluation import Evaluation
+from lat_sim.closed_loop.ride_limits import LIMIT_UNITS, RideLimit
 from lat_sim.output_files import atomic_write_text, file_set
 from lat_sim.planners.spec import PlannerSpec
 
 from lat_tuner.change_interval import paired_change_interval, relative_change
+from lat_tuner.limits_report import infeasible_message
 from lat_tuner.planner_tuning import PlannerSearch, Trial
 
+# Per split (None: no such split): (J, figures) of the baseline, then of the tuned values.
+FinalCosts = dict[
+    str, tuple[tuple[Evaluation, dict[str, float]], tuple[Evaluation, dict[str, float]]] | None
+]
 REPORT_SET = "report"  # tune's file set: a planner tuning replaces a CFP tuning's whole
 FILES = ("tuned.yaml", "report.json", "report.md", "trials.csv")
 PLOT = "convergence.png"
@@ -53,23 +59,45 @@ def cost_block(before: Evaluation, after: Evaluation) -> dict[str, object]:
     }
 
 
+def limits_block(limits: Sequence[RideLimit], final: FinalCosts) -> list[dict[str, object]]:
+    """report.json's ``limits``: per limit the tuned values' figure on train and test,
+    whether it holds, and the baseline's."""
+    entries = []
+    for limit in limits:
+        entry: dict[str, object] = {
+            "name": limit.name,
+            "value": limit.value,
+            "unit": LIMIT_UNITS[limit.name],
+        }
+        for split in ("train", "test"):
+            pair = final.get(split)
+            tuned = pair[1][1][limit.name] if pair else None
+            entry[split] = tuned
+            entry[f"held_{split}"] = None if tuned is None else bool(tuned <= limit.value)
+            entry[f"baseline_{split}"] = pair[0][1][limit.name] if pair else None
+        entries.append(entry)
+    return entries
+
+
 def summarize(
     spec: PlannerSpec,
     search: PlannerSearch,
     dcfp: DesiredCostFunctionParameters,
-    evaluations: dict[str, tuple[Evaluation, Evaluation] | None],
+    final: FinalCosts,
     data: dict[str, list[str]],
     settings: dict[str, Any],
     warnings: Sequence[dict[str, str]],
 ) -> dict[str, Any]:
-    """report.json (``evaluations``: split -> (baseline, tuned) or None without it)."""
+    """report.json (``final``: per split the baseline's and the tuned values' J and
+    figures, or None without that split)."""
     best = search.best
-    test = evaluations.get("test")
-    before = [s.cost for s in test[0].sections] if test else []
-    after = [s.cost for s in test[1].sections] if test else []
+    test = final.get("test")
+    before = [s.cost for s in test[0][0].sections] if test else []
+    after = [s.cost for s in test[1][0].sections] if test else []
     interval = paired_change_interval(before, after, int(settings["seed"]))
     failed = [t for t in search.trials if t.cost is None]
-    return {
+    warnings = list(warnings)
+    report: dict[str, Any] = {
         "planner": {
             **spec.as_json(),
             "fixed": dict(spec.fixed),
@@ -77,8 +105,12 @@ def summarize(
         },
         "dcfp": asdict(dcfp),
         "costs": {
-            split: cost_block(*pair) if pair is not None else None
-            for split, pair in evaluations.items()
+            split: cost_block(pair[0][0], pair[1][0]) if pair is not None else None
+            for split, pair in final.items()
+        },
+        "driving_dynamics": {
+            split: {"baseline": pair[0][1], "tuned_planner": pair[1][1]} if pair else None
+            for split, pair in final.items()
         },
         "test_change": interval.as_json(),
         "search": {
@@ -90,9 +122,16 @@ def summarize(
             "wall_time_s": search.wall_time_s,
         },
         "data": data,
-        "warnings": list(warnings),
+        "warnings": warnings,
         "files": [*FILES],
     }
+    if search.limits:
+        report["limits"] = limits_block(search.limits, final)
+        report["limits_held"] = search.limits_held
+        if not search.limits_held:
+            message = infeasible_message(search.limits, best.figures)
+            warnings.append({"kind": "infeasible", "message": message})
+    return report
 
 
 def _markdown(report: dict[str, Any]) -> str:
@@ -131,6 +170,12 @@ def _markdown(report: dict[str, Any]) -> str:
             else f"no interval: {change['sections']} test section"
         )
         lines += ["", f"Test change {100 * change['relative']:+.2f} %, {interval}."]
+    for entry in report.get("limits", []):
+        lines.append(
+            f"Limit {entry['name']} <= {entry['value']:g} {entry['unit']}: tuned train "
+            f"{entry['train']:.4g} ({'held' if entry['held_train'] else 'broken'}), baseline "
+            f"train {entry['baseline_train']:.4g}."
+        )
     search = report["search"]
     lines += [
         "",

@@ -25,9 +25,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+import numpy as np
 import optuna
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluation import Evaluation
+from lat_sim.closed_loop.ride_limits import LIMIT_NAMES, RideLimit, total_violation
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.planners.failures import CandidateFailedError, NodeCrashedError
 from lat_sim.planners.spec import PlannerSpec, Scale, SearchParameter, search_space
@@ -59,6 +61,13 @@ class CandidateEvaluator(Protocol):
         values: Mapping[str, Any] | None = None,
     ) -> Evaluation: ...
 
+    def evaluate_with_figures(
+        self,
+        sections: Sequence[PreparedSection],
+        dcfp: DesiredCostFunctionParameters,
+        values: Mapping[str, Any] | None = None,
+    ) -> tuple[Evaluation, dict[str, float]]: ...
+
 
 @dataclass
 class Trial:
@@ -70,6 +79,8 @@ class Trial:
     error: str = ""
     baseline: bool = False
     section_costs: list[float] = field(default_factory=list)
+    figures: dict[str, float] = field(default_factory=dict)  # with --limit
+    violation: float | None = None  # total relative violation of the limits (0: held)
 
 
 @dataclass
@@ -81,6 +92,7 @@ class PlannerSearch:
     defaults: dict[str, float | int]
     wall_time_s: float
     stateful_warning: str | None = None
+    limits: tuple[RideLimit, ...] = ()
 
     @property
     def baseline(self) -> Trial:
@@ -88,10 +100,16 @@ class PlannerSearch:
 
     @property
     def best(self) -> Trial:
+        """The lowest J; with limits, among the candidates that hold them, else the one
+        that violates them least (Deb's rules, as tune's search ranks)."""
         done = [t for t in self.trials if t.cost is not None]
         if not done:
             raise TunerError("every candidate failed: " + self.trials[-1].error)
-        return min(done, key=lambda t: (t.cost, t.number))
+        return min(done, key=lambda t: (t.violation or 0.0, t.cost, t.number))
+
+    @property
+    def limits_held(self) -> bool:
+        return not self.limits or self.best.violation == 0.0
 
 
 def distributions(space: Sequence[SearchParameter]) -> dict[str, BaseDistribution]:
@@ -114,7 +132,12 @@ def _defaults(space: Sequence[SearchParameter]) -> dict[str, float | int]:
     return {p.name: p.typed(float(p.default)) for p in space}
 
 
-def open_study(folder: Path, seed: int, resume: bool) -> optuna.Study:
+def _constraints(trial: optuna.trial.FrozenTrial) -> Sequence[float]:
+    """optuna's constraints of a trial (<= 0: held): figure / limit - 1 per limit."""
+    return list(trial.user_attrs.get("constraints", []))
+
+
+def open_study(folder: Path, seed: int, resume: bool, constrained: bool = False) -> optuna.Study:
     """The study in ``folder``'s journal: new (the journal must not exist) or resumed;
     trials left running by a killed run are marked failed ("in flight when stopped")."""
     journal = folder / JOURNAL
@@ -128,7 +151,12 @@ def open_study(folder: Path, seed: int, resume: bool) -> optuna.Study:
     folder.mkdir(parents=True, exist_ok=True)
     backend = JournalFileBackend(str(journal), lock_obj=JournalFileOpenLock(str(journal)))
     storage = JournalStorage(backend)
-    sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=10, multivariate=True)
+    sampler = optuna.samplers.TPESampler(
+        seed=seed,
+        n_startup_trials=10,
+        multivariate=True,
+        constraints_func=_constraints if constrained else None,
+    )
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name=STUDY, storage=storage, sampler=sampler, direction="minimize",
@@ -149,6 +177,8 @@ def _trial_record(frozen: optuna.trial.FrozenTrial, space: Sequence[SearchParame
         error=str(frozen.user_attrs.get("error", "")),
         baseline=bool(frozen.user_attrs.get(BASELINE, False)),
         section_costs=list(frozen.user_attrs.get("section_costs", [])),
+        figures=dict(frozen.user_attrs.get("figures", {})),
+        violation=frozen.user_attrs.get("violation"),
     )
 
 
@@ -160,19 +190,26 @@ class CandidateRunner:
         sessions: Sequence[CandidateEvaluator],
         sections: Sequence[PreparedSection],
         dcfp: DesiredCostFunctionParameters,
+        figures: bool = False,
     ) -> None:
+        """``figures``: each candidate's driving-dynamics figures too (``--limit``)."""
         self.sessions = list(sessions)
         self.sections = list(sections)
         self.dcfp = dcfp
+        self.figures = figures
         self._pool = ThreadPoolExecutor(max_workers=len(self.sessions))
         self.cancel = threading.Event()
 
-    def evaluate(self, session: CandidateEvaluator, values: Mapping[str, Any]) -> Evaluation:
-        return session.evaluate(self.sections, self.dcfp, values)
+    def evaluate(
+        self, session: CandidateEvaluator, values: Mapping[str, Any]
+    ) -> tuple[Evaluation, dict[str, float]]:
+        if self.figures:
+            return session.evaluate_with_figures(self.sections, self.dcfp, values)
+        return session.evaluate(self.sections, self.dcfp, values), {}
 
     def batch(
         self, candidates: Sequence[Mapping[str, Any]]
-    ) -> list[Evaluation | CandidateFailedError]:
+    ) -> list[tuple[Evaluation, dict[str, float]] | CandidateFailedError]:
         """Each candidate on its own worker, in parallel; an evaluation or the failure."""
 
         def one(session: CandidateEvaluator, values: Mapping[str, Any]) -> Any:
@@ -220,15 +257,17 @@ def run_search(
     folder: Path,
     resume: bool = False,
     on_trial: Callable[[Trial, int, int], None] | None = None,
+    limits: Sequence[RideLimit] = (),
 ) -> PlannerSearch:
     """The search (module docstring); ``on_trial(trial, done, total)`` after each."""
     started = time.perf_counter()
     space = search_space(spec, sessions[0].declared_parameters())  # SpecError: phase two
     defaults = _defaults(space)
     warning = stateful_check(sessions[0], train, dcfp)
-    study = open_study(folder, seed, resume)
+    limits = tuple(limits)
+    study = open_study(folder, seed, resume, constrained=bool(limits))
     dists = distributions(space)
-    runner = CandidateRunner(sessions, train, dcfp)
+    runner = CandidateRunner(sessions, train, dcfp, figures=bool(limits))
     total = budget + 1
     crashes_in_a_row = 0
     try:
@@ -254,8 +293,11 @@ def run_search(
                     study.tell(trial, state=TrialState.FAIL)
                 else:
                     crashes_in_a_row = 0
-                    trial.set_user_attr("section_costs", [c.cost for c in outcome.sections])
-                    study.tell(trial, outcome.total_cost)
+                    evaluation, figures = outcome
+                    trial.set_user_attr("section_costs", [c.cost for c in evaluation.sections])
+                    if limits:
+                        _record_limits(trial, figures, limits)
+                    study.tell(trial, evaluation.total_cost)
                 record = _trial_record(study.trials[trial.number], space)
                 if on_trial is not None:
                     on_trial(record, len(study.trials), total)
@@ -268,4 +310,16 @@ def run_search(
     finally:
         runner.close()
     trials = [_trial_record(t, space) for t in study.trials]
-    return PlannerSearch(space, trials, defaults, time.perf_counter() - started, warning)
+    wall = time.perf_counter() - started
+    return PlannerSearch(space, trials, defaults, wall, warning, limits)
+
+
+def _record_limits(
+    trial: optuna.trial.Trial, figures: Mapping[str, float], limits: Sequence[RideLimit]
+) -> None:
+    """A trial's figures, its total violation and optuna's constraints (<= 0: held)."""
+    row = np.array([[figures[name] for name in LIMIT_NAMES]])
+    trial.set_user_attr("figures", dict(figures))
+    trial.set_user_attr("violation", float(total_violation(row, limits)[0]))
+    constraints = [figures[limit.name] / limit.value - 1.0 for limit in limits]
+    trial.set_user_attr("constraints", [c if math.isfinite(c) else 1e300 for c in constraints])

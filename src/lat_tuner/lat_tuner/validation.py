@@ -51,7 +51,7 @@ def validate_over_ros(
 
     backend = RosBackend(sections, dcfp, workers=1, timeout_s=timeout_s)
     try:
-        node = backend.sessions[0].node_name
+        node = backend.node_names[0]
         ros_cost = float(backend.costs(np.array([cfp.as_tuple()]))[0])
     finally:
         backend.close()

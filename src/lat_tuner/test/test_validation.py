@@ -20,7 +20,7 @@ class FakeBackend:
 
     def __init__(self, sections: list, dcfp: object, workers: int, timeout_s: float) -> None:
         self.sections, self.dcfp = sections, dcfp
-        self.pairs = [(None, None, "/lat_tuner_w0/lat_planner")]
+        self.node_names = ["/lat_tuning_1_0_w0/lat_planner"]
         self.closed = False
 
     def costs(self, rows: np.ndarray) -> np.ndarray:

@@ -45,7 +45,10 @@ DEFAULT_TIMEOUT_S = 5.0
 TOP_KEYS = frozenset(
     {"command", "node", "inputs", "output", "parameters", "fixed", "reset", "timeout_s"}
 )
-INPUT_KEYS = frozenset({"odometry", "lane", "lane_frame", "accel", "longitudinal_plan"})
+# The input topics a spec names (the keys of ``inputs``, the fields of :class:`Inputs`).
+REQUIRED_INPUTS = ("odometry", "lane")
+OPTIONAL_INPUTS = ("accel", "longitudinal_plan")
+INPUT_KEYS = frozenset({*REQUIRED_INPUTS, *OPTIONAL_INPUTS, "lane_frame"})
 OUTPUT_KEYS = frozenset({"topic", "type", "match"})
 RANGE_KEYS = frozenset({"min", "max", "scale"})
 
@@ -215,12 +218,12 @@ def parse_spec(
         problems.append(f"inputs: a mapping, got {inputs!r}")
         inputs = {}
     problems += _unknown(inputs, INPUT_KEYS, "inputs.")
-    for key in ("odometry", "lane"):
+    for key in REQUIRED_INPUTS:
         if key not in inputs and "inputs" in spec:
             problems.append(f"inputs.{key}: missing")
     topics = {
         key: _topic(inputs[key], f"inputs.{key}", problems)
-        for key in ("odometry", "lane", "accel", "longitudinal_plan")
+        for key in (*REQUIRED_INPUTS, *OPTIONAL_INPUTS)
         if key in inputs
     }
     frame = LaneFrame.ODOM
@@ -275,13 +278,7 @@ def parse_spec(
         source=source,
         command=tuple(str(a) for a in command),
         node=str(node),
-        inputs=Inputs(
-            odometry=topics["odometry"],
-            lane=topics["lane"],
-            lane_frame=frame,
-            accel=topics.get("accel"),
-            longitudinal_plan=topics.get("longitudinal_plan"),
-        ),
+        inputs=_inputs(topics, frame),
         output=Output(out_topic, str(out_type), match),
         parameters=ranges,
         fixed=dict(fixed),
@@ -305,6 +302,12 @@ def resolve_spec(name_or_path: str, known_output_type: Callable[[str], bool]) ->
         shipped = ", ".join(sorted(SHIPPED_SPECS))
         raise SpecError(name_or_path, [f"no such file, nor a shipped spec ({shipped})"])
     return load_spec(path, known_output_type)
+
+
+def _inputs(topics: Mapping[str, str], frame: LaneFrame) -> Inputs:
+    odometry, lane = (topics[key] for key in REQUIRED_INPUTS)
+    accel, plan = (topics.get(key) for key in OPTIONAL_INPUTS)
+    return Inputs(odometry, lane, frame, accel, plan)
 
 
 def load_spec(path: str | Path, known_output_type: Callable[[str], bool]) -> PlannerSpec:

@@ -27,7 +27,9 @@ import rclpy
 from lat_planner.weights import DesiredCostFunctionParameters
 
 from lat_sim.closed_loop.cost import settle_rows
+from lat_sim.closed_loop.driving_dynamics import driving_dynamics, section_dynamics, settled
 from lat_sim.closed_loop.evaluation import Evaluation, section_cost, total
+from lat_sim.closed_loop.ride_limits import figures_of_dynamics
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.closed_loop.simulation import ClosedLoopResult
 from lat_sim.errors import SimError
@@ -191,13 +193,33 @@ class PlannerSession:
         rows: int | None = None,
     ) -> Evaluation:
         """J of the node at ``values`` over ``sections`` (the JSON of ``evaluate``)."""
+        return self.evaluate_with_figures(sections, dcfp, values, rows, figures=False)[0]
+
+    def evaluate_with_figures(
+        self,
+        sections: Sequence[PreparedSection],
+        dcfp: DesiredCostFunctionParameters,
+        values: Mapping[str, Any] | None = None,
+        rows: int | None = None,
+        figures: bool = True,
+    ) -> tuple[Evaluation, dict[str, float]]:
+        """J and the driving-dynamics figures that ``--limit`` knows (pooled over the
+        sections' settled rows; empty with ``figures`` false), from one replay."""
         started = time.perf_counter()
         results = self.closed_loops(sections, values, rows)
+        first = [settle_rows(self.settle_s, s.ts) for s in sections]
         costs = [
-            section_cost(s.name, r, dcfp, settle_rows(self.settle_s, s.ts))
-            for s, r in zip(sections, results, strict=True)
+            section_cost(s.name, r, dcfp, f)
+            for s, r, f in zip(sections, results, first, strict=True)
         ]
-        return total(costs, time.perf_counter() - started)
+        evaluation = total(costs, time.perf_counter() - started)
+        if not figures:
+            return evaluation, {}
+        drives = [
+            settled(section_dynamics(s, r), f)
+            for s, r, f in zip(sections, results, first, strict=True)
+        ]
+        return evaluation, figures_of_dynamics(driving_dynamics(drives))
 
     def close(self) -> None:
         try:

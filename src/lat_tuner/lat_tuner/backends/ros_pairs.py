@@ -82,6 +82,11 @@ class RosBackend:
             self.close()
             raise
 
+    @property
+    def node_names(self) -> list[str]:
+        """Each worker's planner node, fully qualified."""
+        return [session.node_name for session in self.sessions]
+
     def _evaluate(self, session: PlannerSession, row: NDArray[np.float64]) -> float:
         from lat_sim.errors import EvaluationError, SimError
         from lat_sim.planners.failures import (

@@ -14,7 +14,9 @@
 - the Dask backend with 1 and 2 local workers (speed-up),
 - the lock-step ROS replay through a planner process with each QP solver
   (``ros_replay_steps_per_s``: OSQP, the planner's default; ``..._riccati``),
-  and the ros backend with 1 and 2 planner/sim pairs (replays per second),
+  and the ros backend with 1 and 2 planner/sim pairs (replays per second; lat_planner
+  through its shipped spec and the generic lock-step replay), and the same replay through
+  a planner node that is not ours (``..._foreign``: the pure-pursuit example),
 - peak resident memory of this process and of its children (and of this
   process right after the tuning, before the larger data sets).
 Synthetic sections stand in for data (seeded, 40-100 km/h, noisy lanes; frozen
@@ -214,6 +216,45 @@ def ros_backend_figures() -> list[tuple[str, float, str]]:
     return out
 
 
+def foreign_planner_figures() -> list[tuple[str, float, str]]:
+    """Steps per second through a planner node that is not ours (the pure-pursuit example
+    through its spec, the generic lock-step replay) with 1 and 2 workers, on the sections
+    of :func:`ros_backend_figures` (information: the node is plain Python rclpy)."""
+    try:
+        from lat_sim.data.inputs import load_drive_sections
+        from lat_sim.planners.converters import is_known_output_type
+        from lat_sim.planners.spec import resolve_spec
+        from lat_sim.ros.planner_session import PlannerSession
+
+        from lat_tuner.planner_tuning import CandidateRunner
+    except ImportError:
+        return []
+    sections = [s.first_rows(71) for s in load_drive_sections([ROS_BACKEND_BAG])]
+    spec = resolve_spec("pure_pursuit_example", is_known_output_type)
+    candidates = [{"lookahead_time": 0.5 + 0.4 * i} for i in range(8)]
+    steps = sum(s.steps - 1 for s in sections)
+    out = []
+    for workers in (1, 2):
+        sessions = []
+        try:
+            for i in range(workers):
+                sessions.append(PlannerSession(spec, i))
+            runner = CandidateRunner(sessions, sections, paper_dcfp("A"))
+            runner.batch(candidates[:workers])  # warm up every node
+            start = time.perf_counter()
+            for i in range(0, len(candidates), workers):
+                runner.batch(candidates[i : i + workers])
+            seconds = time.perf_counter() - start
+            runner.close()
+        finally:
+            for session in sessions:
+                session.close()
+        label = f"{workers}pair" + ("s" if workers > 1 else "")
+        rate = len(candidates) * steps / seconds
+        out.append((f"ros_backend_steps_per_s_{label}_foreign", rate, "steps/s"))
+    return out
+
+
 def _own_peak_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
@@ -241,6 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print_rows(dask_figures(), args.json)
         print_rows(ros_figures(), args.json)
         print_rows(ros_backend_figures(), args.json)
+        print_rows(foreign_planner_figures(), args.json)
     print_rows(memory_figures(), args.json)
     return 0
 

@@ -17,7 +17,6 @@ from lat_planner.errors import ParameterError
 from lat_planner.process_signals import TerminatedError, sigterm_raises, stop_status
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.cli.arguments import fail, warn
-from lat_sim.closed_loop.evaluation import Evaluation
 from lat_sim.closed_loop.section import PreparedSection
 from lat_sim.errors import SimError
 from lat_sim.output_files import folder_lock
@@ -26,13 +25,14 @@ from lat_sim.planners.spec import PlannerSpec, SpecError, resolve_spec
 
 from lat_tuner.data import TuningData, check_test_fraction, load_tuning_data
 from lat_tuner.errors import TunerError
+from lat_tuner.planner_report import FinalCosts
 
 PROG = "lat_tuner tune"
 # Options of the CFP search that mean nothing for another planner (refused by name).
 CFP_ONLY_OPTIONS = (
     "--backend", "--optimizer", "--speed-bands", "--validate-ros", "--scheduler", "--maxiter",
     "--popsize", "--tol", "--atol", "--strategy", "--mutation", "--recombination", "--init",
-    "--sigma0", "--limit",
+    "--sigma0",
 )  # fmt: skip
 
 
@@ -64,11 +64,12 @@ def tune_planner(
 ) -> int:
     """``tune --planner``: tune's general checks, then :func:`main_planner` under the lock
     of ``--out``."""
-    from lat_tuner.cli.arguments import check_out_folder, dcfp_argument
+    from lat_tuner.cli.arguments import check_out_folder, dcfp_argument, objective_limits
 
     try:
         check_planner_options(argv, args)
         args.dcfp_value = dcfp_argument(args.dcfp)
+        args.limit_values = objective_limits(args)
         if args.test_fraction is not None:
             check_test_fraction(args.test_fraction)
     except (ValueError, ParameterError, TunerError) as err:
@@ -82,6 +83,9 @@ def tune_planner(
     except (KeyboardInterrupt, TerminatedError) as stop:
         word, status = stop_status(stop)
         fail(PROG, f"{word}; the trials so far are in {args.out}: --resume continues", status)
+
+
+EXIT_INFEASIBLE = 3  # as tune's: no candidate holds the --limit values (outputs written)
 
 
 def main_planner(args: argparse.Namespace) -> int:
@@ -121,9 +125,9 @@ def main_planner(args: argparse.Namespace) -> int:
         start_sessions(spec, workers, args.settle, sessions)
         search = run_search(
             spec, sessions, data.train, dcfp, args.budget, args.seed, args.out,
-            resume=args.resume, on_trial=on_trial,
+            resume=args.resume, on_trial=on_trial, limits=args.limit_values,
         )  # fmt: skip
-        evaluations = _final_costs(sessions, data, dcfp, search.baseline.values, search.best.values)
+        final = _final_costs(sessions, data, dcfp, search.baseline.values, search.best.values)
     except SpecError as err:
         fail_lines(PROG, [f"{err.source}: {p}" for p in err.problems], 2)
     except (TunerError, SimError) as err:
@@ -148,12 +152,15 @@ def main_planner(args: argparse.Namespace) -> int:
     settings = {"seed": args.seed, "budget": args.budget, "workers": workers,
                 "settle_s": args.settle}  # fmt: skip
     names = {"train_sections": _split_names(data.train), "test_sections": _split_names(data.test)}
-    report = summarize(spec, search, dcfp, evaluations, names, settings, warnings)
+    report = summarize(spec, search, dcfp, final, names, settings, warnings)
     try:
         write_planner_outputs(args.out, spec, search, report, plots=not args.no_plots)
     except (SimError, OSError) as err:
         fail(PROG, f"tuning done but writing the report failed: {err}; --resume writes it")
     _print_summary(report)
+    if not search.limits_held:
+        message = next(w["message"] for w in report["warnings"] if w["kind"] == "infeasible")
+        fail(PROG, f"{message} (outputs written, marked infeasible)", EXIT_INFEASIBLE)
     return 0
 
 
@@ -184,18 +191,19 @@ def _final_costs(
     dcfp: DesiredCostFunctionParameters,
     baseline: dict[str, float | int],
     tuned: dict[str, float | int],
-) -> dict[str, tuple[Evaluation, Evaluation] | None]:
-    """Baseline and tuned J on train and test, the two on two workers where there are."""
+) -> FinalCosts:
+    """Baseline and tuned J and figures on train and test, the two on two workers where
+    there are."""
     from concurrent.futures import ThreadPoolExecutor
 
-    out: dict[str, tuple[Evaluation, Evaluation] | None] = {"train": None, "test": None}
+    out: FinalCosts = {"train": None, "test": None}
     first, second = sessions[0], sessions[-1]
     with ThreadPoolExecutor(max_workers=2 if first is not second else 1) as pool:
         for split, sections in (("train", data.train), ("test", data.test)):
             if not sections:
                 continue
-            a = pool.submit(first.evaluate, sections, dcfp, baseline)
-            b = pool.submit(second.evaluate, sections, dcfp, tuned)
+            a = pool.submit(first.evaluate_with_figures, sections, dcfp, baseline)
+            b = pool.submit(second.evaluate_with_figures, sections, dcfp, tuned)
             out[split] = (a.result(), b.result())
     return out
 

@@ -10,6 +10,7 @@ from typing import Any
 
 import pytest
 from lat_sim.closed_loop.evaluation import Evaluation, SectionCost
+from lat_sim.closed_loop.ride_limits import LIMIT_NAMES
 from lat_sim.planners.spec import Scale, SearchParameter
 from lat_tuner.cli import tune as tune_cli
 from lat_tuner.cli import tune_planner
@@ -36,10 +37,11 @@ def spies(monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
         folder: Path,
         resume: bool = False,
         on_trial: Any = None,
+        limits: Any = (),
     ) -> PlannerSearch:
         seen["search"] = {"spec": spec, "train": train, "dcfp": dcfp, "budget": budget,
                           "seed": seed, "folder": folder, "resume": resume,
-                          "progress": on_trial}  # fmt: skip
+                          "progress": on_trial, "limits": limits}  # fmt: skip
         space = [SearchParameter("gain", 0.1, 10.0, Scale.LOG, False, 1.0)]
         trials = [Trial(0, {"gain": 1.0}, 2.0, baseline=True), Trial(1, {"gain": 2.0}, 1.0)]
         if on_trial is not None:
@@ -50,7 +52,8 @@ def spies(monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
         seen["final"] = (baseline, tuned, data)
         e = Evaluation(2.0, [SectionCost("s", 10, 2.0)], 0.0)
         f = Evaluation(1.0, [SectionCost("s", 10, 1.0)], 0.0)
-        return {"train": (e, f), "test": None}
+        figures = {name: 0.1 for name in LIMIT_NAMES}
+        return {"train": ((e, figures), (f, figures)), "test": None}
 
     def write(out: Path, spec: Any, search: Any, report: Any, plots: bool) -> None:
         seen["write"] = {"out": out, "plots": plots, "report": report}
@@ -96,6 +99,7 @@ def test_planner_spec_and_budget_reach_the_search(tmp_path: Path, spies: dict[st
         (["--no-plots"], ("write", "plots"), False),
         (["--test-fraction", "0.3"], ("load", 1), 0.3),
         (["--seed", "4"], ("load", 2), 4),
+        (["--limit", "lateral_jerk_rms=0.5"], ("search", "limits"), (("lateral_jerk_rms", 0.5),)),
     ],
 )
 def test_each_option_reaches_the_code_it_names(
@@ -124,7 +128,7 @@ def test_quiet_leaves_out_the_progress_bar(
     [
         ["--backend", "ros"], ["--optimizer", "de"], ["--speed-bands", "40,80"],
         ["--validate-ros"], ["--maxiter", "3"], ["--popsize", "4"], ["--sigma0", "0.3"],
-        ["--limit", "lateral_jerk_rms=0.1"], ["--scheduler", "tcp://x:1"],
+["--scheduler", "tcp://x:1"],
     ],
 )  # fmt: skip
 def test_the_cfp_search_options_are_refused_by_name(

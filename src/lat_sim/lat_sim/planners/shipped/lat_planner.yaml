@@ -1,7 +1,9 @@
 # This project's planner through the generic replay: `--planner lat_planner`.
-# wait_for_accel: each stamp plans with its own accel (kappa_dot), as offline.
+# wait_for_accel: each stamp plans with its own accel (kappa_dot), as offline; the riccati
+# solver (the same plans as OSQP to 1e-9) and the events executor: the fastest replay.
 planner:
-  command: [python3, -m, lat_planner.ros.planner_process, --ros-args, -p, "wait_for_accel:=true"]
+  command: [python3, -m, lat_planner.ros.planner_process, --executor, events, --ros-args,
+            -p, "wait_for_accel:=true", -p, "qp_solver:=riccati"]
   node: lat_planner
   inputs:
     odometry: odom
