@@ -29,6 +29,12 @@ import pytest
 # Set before anything can start DDS: discovery stays on this machine, and
 # parallel runs never see each other.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# The lock-step replays' Fast DDS profiles (lat_planner.ros.runtime sets the same on import;
+# here before any test can start a ROS context: Fast DDS reads the file once per process).
+os.environ.setdefault(
+    "FASTRTPS_DEFAULT_PROFILES_FILE",
+    str(Path(__file__).resolve().parent / "src/lat_planner/lat_planner/ros/fastdds_lockstep.xml"),
+)
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
 # Set before numpy is imported (nothing before this file imports it): one BLAS thread.
 # The tests' matrices are small (QPs of at most a few hundred unknowns), where a second

@@ -9,6 +9,8 @@ CDR deserialiser (measured about 15 % more lock-step steps/s than rclpy's
 from __future__ import annotations
 
 import importlib
+import os
+from pathlib import Path
 
 import rclpy
 import rclpy.executors
@@ -16,6 +18,17 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.typesys import Stores, get_typestore
 
 from lat_planner.topic_table import CycleMode, Durability, QosSpec, Reliability, Topic
+
+# Fast DDS profiles for the lock-step replays: a reliable writer's heartbeat every 1 ms and
+# a reader's immediate reply, so a published message is acknowledged in about 1 ms, not
+# after Fast DDS's default 3 s heartbeat period (the generic replay waits for the lane's
+# acknowledgement before it sends the step's odometry; design section 11). Fast DDS reads
+# the file once, when the process's first ROS context starts: every ROS-facing module of
+# the workspace imports this one first, so it is set before that; a profile file the user
+# set is kept. Node processes the tool starts get it too (lat_sim.planners.node_process).
+FASTDDS_PROFILES = Path(__file__).with_name("fastdds_lockstep.xml")
+FASTDDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+os.environ.setdefault(FASTDDS_PROFILES_ENV, str(FASTDDS_PROFILES))
 
 CDR_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 EXECUTORS = ("events", "single_threaded")

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import ctypes
+import importlib.util
 import os
 import signal
 import subprocess
@@ -32,9 +33,15 @@ REMAPPED_ABSOLUTE_TOPICS = (
     "/parameter_events",
     "/rosout",
 )
-# Fast DDS profiles of the lock-step replay (its writers' heartbeat, its readers' reply):
-# set for the tool's process and the node's, unless the user set a profile file already.
-FASTDDS_PROFILES = Path(__file__).with_name("fastdds_lockstep.xml")
+# Fast DDS profiles of the lock-step replay (its writers' heartbeat, its readers' reply;
+# lat_planner/ros/fastdds_lockstep.xml, the file lat_planner.ros.runtime sets for every
+# process of ours): given to the node too, unless the user set a profile file already.
+# Found without importing lat_planner.ros (this module imports no ROS).
+FASTDDS_PROFILES = (
+    Path(importlib.util.find_spec("lat_planner").origin or "").parent  # type: ignore[union-attr]  # an installed package
+    / "ros"
+    / "fastdds_lockstep.xml"
+)
 FASTDDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 STOP_STEPS = ((signal.SIGINT, 3.0), (signal.SIGTERM, 2.0), (signal.SIGKILL, 5.0))
 _PR_SET_PDEATHSIG = 1

@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
-from lat_planner.ros.runtime import CDR_TYPESTORE, make_executor
+from lat_planner.ros.runtime import CDR_TYPESTORE, FASTDDS_PROFILES_ENV, make_executor
 from lat_planner.ros.topics import BASE_FRAME, ODOM_FRAME, CdrWriter
 from lat_planner.stamps_and_frames import split_ns, stamp_text
 from numpy.typing import NDArray
@@ -79,6 +80,7 @@ FIRST_STEP_TIMEOUT_S = 30.0
 FIRST_STEP_FACTOR = 6.0
 RESEND_AFTER_S = 0.5  # the first step of a young connection is sent again after this
 LANE_ACK_TIMEOUT_S = 5.0
+SLOW_ACK_S = 0.5  # an acknowledgement this slow: the Fast DDS profile is not in use
 SPIN_SLICE_S = 0.1  # the longest wait without looking at ``cancel`` and the process
 
 
@@ -172,6 +174,7 @@ class LockstepReplay(Node):
         self._clock_msg = self._clock_message()
         self.process: NodeProcess | None = None
         self._published_lane: tuple[str, int] | None = None
+        self._warned_slow_ack = False
         self.young = True  # no step answered since the node (re)started
 
     # -- plumbing --------------------------------------------------------------------
@@ -295,7 +298,18 @@ class LockstepReplay(Node):
         stamp_ns = int(geometry.lane_stamps[lane])
         data = self._writer.path(stamp_ns, points[:, :2], points[:, 2], frame, key="lane")
         self._lane_pub.publish(data)
-        if not self._lane_pub.wait_for_all_acked(Duration(seconds=LANE_ACK_TIMEOUT_S)):
+        started = time.monotonic()
+        acknowledged = self._lane_pub.wait_for_all_acked(Duration(seconds=LANE_ACK_TIMEOUT_S))
+        if time.monotonic() - started > SLOW_ACK_S and not self._warned_slow_ack:
+            self._warned_slow_ack = True
+            self.get_logger().warning(
+                f"the lane estimate took {time.monotonic() - started:.1f} s to be acknowledged: "
+                f"Fast DDS runs without the lock-step profile ({FASTDDS_PROFILES_ENV}="
+                f"{os.environ.get(FASTDDS_PROFILES_ENV, '')!r} when this process started DDS; "
+                "import lat_planner.ros.runtime before the first rclpy.init); every lane "
+                "change waits a heartbeat period"
+            )
+        if not acknowledged:
             self.check_alive(f"section {section.name!r}, step {k}")
             raise CandidateFailedError(
                 f"section {section.name!r}, step {k}: the lane estimate on "
