@@ -130,6 +130,9 @@ def test_no_node_is_left_after_the_tool_is_stopped(
     while len(_nodes_of(tool.pid)) < 2 and time.monotonic() < deadline:
         time.sleep(0.2)
     assert len(_nodes_of(tool.pid)) == 2, "two workers' nodes started"
+    journal = tmp_path / "out" / "trials.journal"
+    while not journal.is_file() and time.monotonic() < deadline:
+        time.sleep(0.1)  # the search has begun (after the stateful check)
     time.sleep(1.0)  # in the middle of a candidate
     tool.send_signal(signum)
     _, err = tool.communicate(timeout=60)
