@@ -16,6 +16,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from lat_planner.errors import PlannerError
+from lat_planner.node_process import log_tail
 
 PACKAGE = "lat_planner"
 EXECUTABLE = "planner"
@@ -75,12 +76,7 @@ class PlannerProcess:
 
     def exit_reason(self, limit: int = 500) -> str:
         """The last ``limit`` characters of what the node wrote to stderr, on one line."""
-        self._log.flush()
-        self._log.seek(0, os.SEEK_END)
-        size = self._log.tell()
-        self._log.seek(max(0, size - 4 * limit))
-        text = self._log.read().decode(errors="replace")
-        return " ".join(text.split())[-limit:]
+        return log_tail(self._log, limit)
 
     def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> None:
         """SIGTERM, then SIGKILL if it does not end within ``timeout_s``; always reaped."""

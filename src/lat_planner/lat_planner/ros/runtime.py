@@ -25,7 +25,7 @@ from lat_planner.topic_table import CycleMode, Durability, QosSpec, Reliability,
 # acknowledgement before it sends the step's odometry; design section 11). Fast DDS reads
 # the file once, when the process's first ROS context starts: every ROS-facing module of
 # the workspace imports this one first, so it is set before that; a profile file the user
-# set is kept. Node processes the tool starts get it too (lat_sim.planners.node_process).
+# set is kept. Node processes the tool starts get it too (lat_planner.node_process).
 FASTDDS_PROFILES = Path(__file__).with_name("fastdds_lockstep.xml")
 FASTDDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 os.environ.setdefault(FASTDDS_PROFILES_ENV, str(FASTDDS_PROFILES))

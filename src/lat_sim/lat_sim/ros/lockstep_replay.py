@@ -28,6 +28,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
+from lat_planner.node_process import NodeProcess
 from lat_planner.ros.runtime import CDR_TYPESTORE, FASTDDS_PROFILES_ENV, make_executor
 from lat_planner.ros.topics import BASE_FRAME, ODOM_FRAME, CdrWriter
 from lat_planner.stamps_and_frames import split_ns, stamp_text
@@ -58,7 +59,6 @@ from lat_sim.planners.failures import (
     NodeCrashedError,
     ReplayCancelledError,
 )
-from lat_sim.planners.node_process import NodeProcess
 from lat_sim.planners.spec import (
     DeclaredParameter,
     LaneFrame,

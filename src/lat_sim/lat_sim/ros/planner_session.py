@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from lat_planner.node_process import NodeProcess, ros_arguments, use_lockstep_profiles
 from lat_planner.weights import DesiredCostFunctionParameters
 
 from lat_sim.closed_loop.cost import settle_rows
@@ -35,7 +36,6 @@ from lat_sim.closed_loop.simulation import ClosedLoopResult
 from lat_sim.errors import SimError
 from lat_sim.planners.converters import converter_for
 from lat_sim.planners.failures import CandidateFailedError, NodeCrashedError
-from lat_sim.planners.node_process import NodeProcess, ros_arguments, use_lockstep_profiles
 from lat_sim.planners.spec import DeclaredParameter, PlannerSpec, Reset
 from lat_sim.ros.lockstep_replay import LockstepReplay
 

@@ -73,7 +73,7 @@ class RosBackend:
         )
         self.sessions: list[PlannerSession] = []
         try:
-            for i in range(workers):  # in this thread: see lat_sim.planners.node_process
+            for i in range(workers):  # in this thread: see lat_planner.node_process
                 self.sessions.append(PlannerSession(spec, i, settle_s=settle_s))
         except SimError as err:
             self.close()

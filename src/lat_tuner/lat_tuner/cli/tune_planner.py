@@ -167,7 +167,7 @@ def main_planner(args: argparse.Namespace) -> int:
 def start_sessions(spec: PlannerSpec, workers: int, settle_s: float, into: list[Any]) -> None:
     """One started node and its replay per worker, appended to ``into`` as each comes up
     (so a failure closes those already started). Started here, in the main thread: a
-    node process dies with the thread that started it (lat_sim.planners.node_process)."""
+    node process dies with the thread that started it (lat_planner.node_process)."""
     from lat_sim.ros.planner_session import PlannerSession
 
     for worker in range(workers):

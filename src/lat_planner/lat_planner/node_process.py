@@ -1,4 +1,6 @@
-"""A planner node's process under the tool's control (design section 11); no ROS.
+"""A node's process under the tool's control (design section 11); no ROS. Used by the
+generic lock-step replay (lat_sim.ros.planner_session); its log tail also by
+:mod:`lat_planner.ros.launch`.
 
 * Started from the spec's ``command`` with ``--ros-args`` appended: the worker's
   namespace, the absolute topics a node uses (``/clock``, ``/tf``, ``/tf_static``,
@@ -16,7 +18,6 @@
 from __future__ import annotations
 
 import ctypes
-import importlib.util
 import os
 import signal
 import subprocess
@@ -24,6 +25,7 @@ import sys
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import IO
 
 REMAPPED_ABSOLUTE_TOPICS = (
     "/clock",
@@ -34,14 +36,9 @@ REMAPPED_ABSOLUTE_TOPICS = (
     "/rosout",
 )
 # Fast DDS profiles of the lock-step replay (its writers' heartbeat, its readers' reply;
-# lat_planner/ros/fastdds_lockstep.xml, the file lat_planner.ros.runtime sets for every
-# process of ours): given to the node too, unless the user set a profile file already.
-# Found without importing lat_planner.ros (this module imports no ROS).
-FASTDDS_PROFILES = (
-    Path(importlib.util.find_spec("lat_planner").origin or "").parent  # type: ignore[union-attr]  # an installed package
-    / "ros"
-    / "fastdds_lockstep.xml"
-)
+# the file lat_planner.ros.runtime sets for every process of ours): given to the node
+# too, unless the user set a profile file already.
+FASTDDS_PROFILES = Path(__file__).parent / "ros" / "fastdds_lockstep.xml"
 FASTDDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 STOP_STEPS = ((signal.SIGINT, 3.0), (signal.SIGTERM, 2.0), (signal.SIGKILL, 5.0))
 _PR_SET_PDEATHSIG = 1
@@ -64,6 +61,18 @@ def use_lockstep_profiles(env: dict[str, str] | None = None) -> dict[str, str]:
     target = os.environ if env is None else env
     target.setdefault(FASTDDS_PROFILES_ENV, str(FASTDDS_PROFILES))
     return dict(target)
+
+
+def log_tail(log: IO[bytes], limit: int) -> str:
+    """The last ``limit`` characters of a process's log file, on one line ("" once closed)."""
+    if log.closed:
+        return ""
+    log.flush()
+    log.seek(0, os.SEEK_END)
+    size = log.tell()
+    log.seek(max(0, size - 4 * limit))
+    text = log.read().decode(errors="replace")
+    return " ".join(text.split())[-limit:]
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
@@ -106,14 +115,7 @@ class NodeProcess:
 
     def last_lines(self, limit: int = 400) -> str:
         """The end of what the node wrote (``limit`` characters), on one line."""
-        if self._log.closed:
-            return ""
-        self._log.flush()
-        self._log.seek(0, os.SEEK_END)
-        size = self._log.tell()
-        self._log.seek(max(0, size - 4 * limit))
-        text = self._log.read().decode(errors="replace")
-        return " ".join(text.split())[-limit:]
+        return log_tail(self._log, limit)
 
     def stop(self) -> int | None:
         """SIGINT, SIGTERM, SIGKILL of its group, each after the one before had its time;

@@ -1,4 +1,4 @@
-"""A node's process under the tool's control (lat_sim.planners.node_process): the ROS
+"""A node's process under the tool's control (lat_planner.node_process): the ROS
 arguments appended, a stop that escalates to the whole process group, its last lines,
 and no orphan when the tool itself is killed with SIGKILL."""
 
@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from lat_sim.planners.node_process import (
+from lat_planner.node_process import (
     FASTDDS_PROFILES,
     FASTDDS_PROFILES_ENV,
     NodeProcess,
@@ -83,7 +83,7 @@ def test_a_command_that_cannot_start_is_named() -> None:
 
 TOOL = """
 import sys, time
-from lat_sim.planners.node_process import NodeProcess
+from lat_planner.node_process import NodeProcess
 node = NodeProcess([sys.executable, "-c", "import time; time.sleep(60)"])
 print(node.pid, flush=True)
 time.sleep(60)
