@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from lat_planner.node_process import NodeProcess
 from lat_planner.ros.runtime import CDR_TYPESTORE, FASTDDS_PROFILES_ENV, make_executor
-from lat_planner.ros.topics import BASE_FRAME, ODOM_FRAME, CdrWriter
+from lat_planner.ros.topics import BASE_FRAME, CdrWriter
 from lat_planner.stamps_and_frames import split_ns, stamp_text
 from numpy.typing import NDArray
 from rcl_interfaces.msg import ParameterType
@@ -66,6 +66,7 @@ from lat_sim.planners.spec import (
     ParameterKind,
     PlannerSpec,
 )
+from lat_sim.ros.lane_messages import LaneMessages
 from lat_sim.ros.sim_node import section_geometry, vehicle_inputs
 
 RELIABLE = QoSProfile(
@@ -80,6 +81,9 @@ FIRST_STEP_TIMEOUT_S = 30.0
 FIRST_STEP_FACTOR = 6.0
 RESEND_AFTER_S = 0.5  # the first step of a young connection is sent again after this
 LANE_ACK_TIMEOUT_S = 5.0
+# rclpy's C++ EventsExecutor: several times less overhead per wait than the Python
+# SingleThreadedExecutor, which rebuilt its wait set at every spin_once.
+REPLAY_EXECUTOR = "events"
 SLOW_ACK_S = 0.5  # an acknowledgement this slow: the Fast DDS profile is not in use
 SPIN_SLICE_S = 0.1  # the longest wait without looking at ``cancel`` and the process
 
@@ -168,9 +172,10 @@ class LockstepReplay(Node):
         )
         self.node_fqn = f"{namespace.rstrip('/')}/{spec.node}"
         self._planner_parameters_client = AsyncParameterClient(self, self.node_fqn)
-        self._executor = make_executor("single_threaded", context=context)
+        self._executor = make_executor(REPLAY_EXECUTOR, context=context)
         self._executor.add_node(self)
         self._writer = CdrWriter()
+        self._lanes = LaneMessages(self._writer, "lane")
         self._clock_msg = self._clock_message()
         self.process: NodeProcess | None = None
         self._published_lane: tuple[str, int] | None = None
@@ -290,13 +295,14 @@ class LockstepReplay(Node):
         vehicle_frame = self.spec.inputs.lane_frame is LaneFrame.VEHICLE
         if not vehicle_frame and self._published_lane == (section.name, lane):
             return
-        points = geometry.lane(lane)
-        frame = ODOM_FRAME
         if vehicle_frame:
-            points = lane_in_vehicle_frame(points, motion.x_m, motion.y_m, motion.yaw_rad)
-            frame = BASE_FRAME
-        stamp_ns = int(geometry.lane_stamps[lane])
-        data = self._writer.path(stamp_ns, points[:, :2], points[:, 2], frame, key="lane")
+            points = lane_in_vehicle_frame(
+                geometry.lane(lane), motion.x_m, motion.y_m, motion.yaw_rad
+            )
+            stamp_ns = int(geometry.lane_stamps[lane])
+            data = self._writer.path(stamp_ns, points[:, :2], points[:, 2], BASE_FRAME, "lane")
+        else:
+            data = self._lanes(geometry, lane)
         self._lane_pub.publish(data)
         started = time.monotonic()
         acknowledged = self._lane_pub.wait_for_all_acked(Duration(seconds=LANE_ACK_TIMEOUT_S))

@@ -90,6 +90,7 @@ from lat_sim.closed_loop.section import PreparedSection, SectionGeometry
 from lat_sim.closed_loop.simulation import ClosedLoopResult, run_closed_loop
 from lat_sim.errors import SimError
 from lat_sim.output_files import cause
+from lat_sim.ros.lane_messages import LaneMessages
 
 # Lock-step QoS (the topic table's): RELIABLE, so a replay loses nothing.
 QOS = topic_qos(TRAJECTORY, CycleMode.LOCKSTEP)
@@ -106,9 +107,6 @@ DEFAULT_TIMEOUT_S = 5.0
 STEP_ATTEMPTS = 3
 RESEND_AFTER_S = 2.0
 DEFAULT_CONNECT_TIMEOUT_S = 20.0
-# Serialized lane estimates kept for the next replay of the same sections (a tuning
-# replays them for every candidate); beyond this the cache starts again.
-LANE_CACHE_BYTES = 64 * 2**20
 
 
 class ReplayError(SimError):
@@ -268,8 +266,7 @@ class SimNode(Node):
         # CdrReader of lat_planner.ros.topics: the same field values as rclpy's messages).
         self._writer = CdrWriter()
         self._trajectory_reader = CdrReader(JointTrajectory, TRAJECTORY_MSGTYPE)
-        self._lane_cache: dict[tuple[int, int], tuple[SectionGeometry, bytes]] = {}
-        self._lane_cache_bytes = 0
+        self._lane_message = LaneMessages(self._writer, LANE_MODEL.name)
         self._published_lane: tuple[str, int] | None = None
         self.recorder = Recorder() if record else None
         self._bag_time_ns: int | None = None  # the newest step's stamp (a cycle status's)
@@ -454,23 +451,6 @@ class SimNode(Node):
                 self.recorder.add_serialized(name, OUTPUTS[topic], stamp_ns, msg)
             else:
                 self.recorder.add(name, OUTPUTS[topic], stamp_ns, msg)
-
-    def _lane_message(self, geometry: SectionGeometry, lane: int) -> bytes:
-        """Lane estimate ``lane`` as a serialized ``nav_msgs/Path`` (kept for a replay of
-        the same section: its content is the recorded estimate's, whatever the loop does)."""
-        key = (id(geometry), lane)
-        kept = self._lane_cache.get(key)
-        if kept is not None and kept[0] is geometry:  # the geometry is held: ids stay unique
-            return kept[1]
-        points = geometry.lane(lane)
-        lane_ns = int(geometry.lane_stamps[lane])
-        data = self._writer.path(lane_ns, points[:, :2], points[:, 2], key=LANE_MODEL.name)
-        if self._lane_cache_bytes + len(data) > LANE_CACHE_BYTES:
-            self._lane_cache.clear()
-            self._lane_cache_bytes = 0
-        self._lane_cache[key] = (geometry, data)
-        self._lane_cache_bytes += len(data)
-        return data
 
     def _publish_step(self, section: PreparedSection, k: int, state: NDArray[np.float64]) -> int:
         """Publish what the vehicle reports at step k (module docstring); its stamp."""
