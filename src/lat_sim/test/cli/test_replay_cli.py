@@ -161,3 +161,52 @@ def test_a_signal_while_waiting_ends_replay_in_one_line(
             process.kill()
     assert process.returncode == code, stderr
     assert waited < 2.0 and stderr.count("\n") == 1 and "Traceback" not in stderr, stderr
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        (["--planner", "lat_planner", "--record", "out_bag"], "--record cannot go with --planner"),
+        (["--planner", "lat_planner", "--rate", "1"], "--rate cannot go with --planner"),
+        (["--planner", "lat_planner", "--planner-node", "x"], "--planner-node cannot go with"),
+        (["--params-file", "tuned.yaml"], "--params-file goes with --planner"),
+        (["--planner", "lat_planner", "--params-file", "/no/such.yaml"], "no such file"),
+        (["--planner", "/no/spec.yaml"], "/no/spec.yaml: no such file, nor a shipped spec"),
+    ],
+)
+def test_planner_options_refused_before_any_node_starts(
+    extra: list[str],
+    expected: str,
+    capsys: pytest.CaptureFixture,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from lat_sim.cli import replay
+
+    monkeypatch.chdir(tmp_path)  # out_bag: nothing is written
+    with pytest.raises(SystemExit) as info:
+        replay.main([str(COMMA_BAG), "--dcfp", SET_A, *extra])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err and err.startswith("lat_sim replay: error:")
+    assert not (tmp_path / "out_bag").exists()
+
+
+def test_replay_through_a_spec_starts_and_stops_the_node_itself(
+    comma_section: PreparedSection, session_domain_id: int
+) -> None:
+    """`--planner lat_planner` with no planner running: the cost of the offline
+    reference evaluator with the planner's defaults (ROS == offline)."""
+    from lat_planner.planner_parameters import PlannerParameters
+
+    command = [str(replay_executable()), "--planner", "lat_planner", str(COMMA_BAG)]
+    command += ["--dcfp", SET_A, "--json", "--max-steps", "200"]
+    env = {**os.environ, "ROS_DOMAIN_ID": str(session_domain_id + 103)}  # no other planner
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
+    assert result.returncode == 0, result.stderr
+    got = json.loads(result.stdout)
+    section = comma_section.first_rows(200)
+    cfp = PlannerParameters().cost_function_parameters()
+    offline = evaluate_reference([section], cfp, DCFP).total_cost
+    assert got["sections"][0]["steps"] == 200
+    assert got["total_cost"] == pytest.approx(offline, rel=ROS_EQUALS_OFFLINE_RTOL)
