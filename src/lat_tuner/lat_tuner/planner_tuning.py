@@ -68,6 +68,10 @@ class CandidateEvaluator(Protocol):
         values: Mapping[str, Any] | None = None,
     ) -> tuple[Evaluation, dict[str, float]]: ...
 
+    def state_warning(
+        self, sections: Sequence[PreparedSection], dcfp: DesiredCostFunctionParameters
+    ) -> str | None: ...
+
 
 @dataclass
 class Trial:
@@ -228,25 +232,6 @@ class CandidateRunner:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-def stateful_check(
-    session: CandidateEvaluator,
-    sections: Sequence[PreparedSection],
-    dcfp: DesiredCostFunctionParameters,
-) -> str | None:
-    """Replay one section twice with the node as started: a warning where the two costs
-    differ (the node keeps state across sections), else None."""
-    first = [min(sections, key=lambda s: s.steps)]
-    a = session.evaluate(first, dcfp).total_cost
-    b = session.evaluate(first, dcfp).total_cost
-    if a == b or session.spec.reset.value == "restart":
-        return None
-    return (
-        f"node {session.spec.node} gave J {a:.6g}, then {b:.6g} on section {first[0].name} "
-        "replayed twice: it keeps state across sections; `reset: restart` in the spec gives "
-        "every section a fresh node (slower, but each candidate then starts alike)"
-    )
-
-
 def run_search(
     spec: PlannerSpec,
     sessions: Sequence[CandidateEvaluator],
@@ -263,7 +248,7 @@ def run_search(
     started = time.perf_counter()
     space = search_space(spec, sessions[0].declared_parameters())  # SpecError: phase two
     defaults = _defaults(space)
-    warning = stateful_check(sessions[0], train, dcfp)
+    warning = sessions[0].state_warning(train, dcfp)
     limits = tuple(limits)
     study = open_study(folder, seed, resume, constrained=bool(limits))
     dists = distributions(space)

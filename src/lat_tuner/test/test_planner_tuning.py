@@ -52,6 +52,9 @@ class FakeWorker:
             "points": DeclaredParameter("points", ParameterKind.INTEGER, 1, 1.0, 5.0),
         }
 
+    def state_warning(self, sections: Any, dcfp: Any) -> str | None:
+        return None
+
     def evaluate(self, sections: Any, dcfp: Any, values: Any = None) -> Evaluation:
         values = dict(values or {"gain": 1.0, "points": 1})
         with self.lock:
@@ -96,8 +99,8 @@ def test_the_same_seed_and_workers_give_the_same_trials(tmp_path: Path) -> None:
 def test_workers_share_each_batch(tmp_path: Path) -> None:
     workers = [FakeWorker(), FakeWorker()]
     run_search(SPEC, workers, SECTIONS, DCFP, 5, 1, tmp_path)
-    # the stateful check replays one section twice on the first worker; then 6 trials
-    assert len(workers[0].calls) == 2 + 3 and len(workers[1].calls) == 3
+    # 6 trials, 3 on each worker
+    assert len(workers[0].calls) == 3 and len(workers[1].calls) == 3
 
 
 def test_a_failed_candidate_counts_and_keeps_its_reason(tmp_path: Path) -> None:

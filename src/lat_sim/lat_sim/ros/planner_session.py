@@ -221,6 +221,25 @@ class PlannerSession:
         ]
         return evaluation, figures_of_dynamics(driving_dynamics(drives))
 
+    def state_warning(
+        self, sections: Sequence[PreparedSection], dcfp: DesiredCostFunctionParameters
+    ) -> str | None:
+        """Replay the shortest section twice with the node as started: a warning where
+        the two costs differ (the node keeps state across sections), else None. With
+        ``reset: restart`` every section has a fresh node: nothing to check."""
+        if self.spec.reset is Reset.RESTART:
+            return None
+        first = [min(sections, key=lambda s: s.steps)]
+        a = self.evaluate(first, dcfp).total_cost
+        b = self.evaluate(first, dcfp).total_cost
+        if a == b:
+            return None
+        return (
+            f"node {self.spec.node} gave J {a:.6g}, then {b:.6g} on section {first[0].name} "
+            "replayed twice: it keeps state across sections; `reset: restart` in the spec "
+            "gives every section a fresh node (slower, but each candidate then starts alike)"
+        )
+
     def close(self) -> None:
         try:
             self.stop_node()

@@ -4,7 +4,9 @@
 * ``silent``: never answers;
 * ``not_finite``: answers with angular.z = NaN;
 * ``crash``: exits with status 3 at the ``crash_after``-th odom it gets;
-* ``wrong_stamp``: answers stamped one second late.
+* ``wrong_stamp``: answers stamped one second late;
+* ``stateful``: like ``good``, its curvature growing with every odom it ever got (state
+  kept across sections: a second replay of a section differs from the first).
 
 Its parameter callback refuses ``gain`` above 5 with a reason of its own.
 Run: python misbehaving_planner.py --ros-args -p mode:=crash
@@ -62,6 +64,8 @@ class MisbehavingPlanner(Node):
         speed = msg.twist.twist.linear.x
         out.twist.linear.x = speed
         curvature = math.nan if mode == "not_finite" else self.get_parameter("gain").value * 1e-3
+        if mode == "stateful":
+            curvature *= 1.0 + self._odoms / 1000.0
         out.twist.angular.z = speed * curvature
         self._pub.publish(out)
 

@@ -152,3 +152,32 @@ def test_a_node_that_crashes_is_restarted_and_its_candidate_tried_once_more(
     assert session.crashes == 2  # restarted after each crash
     assert session.replay.process.pid != first_pid
     assert session.replay.process.poll() is None  # a fresh node, ready for the next one
+
+
+def test_reset_restart_gives_every_section_a_fresh_node(
+    tmp_path: Path, session_of: Any, comma_section: Any, dcfp: Any
+) -> None:
+    import dataclasses
+
+    from lat_sim.planners.spec import Reset
+
+    keeps_state = _spec(tmp_path, "stateful")
+    once = session_of(keeps_state)
+    first = once.evaluate([comma_section], dcfp, rows=40).total_cost
+    assert once.evaluate([comma_section], dcfp, rows=40).total_cost != first  # state kept
+    fresh = session_of(dataclasses.replace(keeps_state, reset=Reset.RESTART))
+    pid = fresh.replay.process.pid
+    again = fresh.evaluate([comma_section, comma_section], dcfp, rows=40)
+    assert [s.cost for s in again.sections] == [first, first]
+    assert fresh.replay.process.pid != pid  # a process for each section
+
+
+def test_the_stateful_check_warns_and_names_reset_restart(
+    tmp_path: Path, session_of: Any, comma_section: Any, dcfp: Any
+) -> None:
+    stateful = session_of(_spec(tmp_path, "stateful"))
+    warning = stateful.state_warning([comma_section.first_rows(40)], dcfp)
+    assert warning is not None and "keeps state across sections" in warning
+    assert "`reset: restart`" in warning
+    good = session_of(_spec(tmp_path, "good"))
+    assert good.state_warning([comma_section.first_rows(40)], dcfp) is None
