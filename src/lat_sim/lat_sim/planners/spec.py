@@ -49,7 +49,7 @@ TOP_KEYS = frozenset(
 REQUIRED_INPUTS = ("odometry", "lane")
 OPTIONAL_INPUTS = ("accel", "longitudinal_plan")
 INPUT_KEYS = frozenset({*REQUIRED_INPUTS, *OPTIONAL_INPUTS, "lane_frame"})
-OUTPUT_KEYS = frozenset({"topic", "type", "match"})
+OUTPUT_KEYS = frozenset({"topic", "type", "match", "status"})
 RANGE_KEYS = frozenset({"min", "max", "scale"})
 
 
@@ -102,6 +102,10 @@ class Output:
     topic: str
     type_name: str
     match: OutputMatch = OutputMatch.STAMP
+    # Optional: a diagnostic_msgs/DiagnosticArray topic with one status per step stamped
+    # like it (this project's ~/cycle_status): a status that is not OK fails the step at
+    # once with its message, instead of after timeout_s without output.
+    status: str | None = None
 
 
 @dataclass(frozen=True)
@@ -238,6 +242,7 @@ def parse_spec(
         if key not in output and "output" in spec:
             problems.append(f"output.{key}: missing")
     out_topic = _topic(output["topic"], "output.topic", problems) if "topic" in output else ""
+    status = _topic(output["status"], "output.status", problems) if "status" in output else None
     out_type = output.get("type", "")
     if "type" in output:
         if not (isinstance(out_type, str) and _TYPE.match(out_type)):
@@ -279,7 +284,7 @@ def parse_spec(
         command=tuple(str(a) for a in command),
         node=str(node),
         inputs=_inputs(topics, frame),
-        output=Output(out_topic, str(out_type), match),
+        output=Output(out_topic, str(out_type), match, status),
         parameters=ranges,
         fixed=dict(fixed),
         reset=reset,

@@ -22,16 +22,17 @@ class LaneMessages:
         self._writer = writer
         self._key = key
         self._budget = budget_bytes
-        self._kept: dict[tuple[int, int], tuple[SectionGeometry, bytes]] = {}
+        self._kept: dict[tuple[int, int, int], tuple[SectionGeometry, bytes]] = {}
         self._bytes = 0
 
-    def __call__(self, geometry: SectionGeometry, lane: int) -> bytes:
-        key = (id(geometry), lane)
+    def __call__(self, geometry: SectionGeometry, lane: int, offset_ns: int = 0) -> bytes:
+        """``offset_ns``: added to the estimate's stamp (a replay on a clock origin)."""
+        key = (id(geometry), lane, offset_ns)
         kept = self._kept.get(key)
         if kept is not None and kept[0] is geometry:  # the geometry is held: ids stay unique
             return kept[1]
         points = geometry.lane(lane)
-        stamp_ns = int(geometry.lane_stamps[lane])
+        stamp_ns = int(geometry.lane_stamps[lane]) + offset_ns
         data = self._writer.path(stamp_ns, points[:, :2], points[:, 2], ODOM_FRAME, key=self._key)
         if self._bytes + len(data) > self._budget:
             self._kept.clear()

@@ -5,7 +5,9 @@ For every step k of a prepared section: the lane estimate (``nav_msgs/Path``, in
 or in the vehicle frame at the step's simulated pose; sent again only when it changes
 in odom, and acknowledged before anything else of the step is sent, so it reaches the
 node before the step's odometry), then the odometry, then the optional accel and
-longitudinal plan, then ``clock`` at the step's stamp. The output that answers the step
+longitudinal plan, then ``clock`` at the step's stamp. Every section starts at
+one clock origin (:data:`CLOCK_ORIGIN_NS`: time jumps back between sections, ``reset:
+clock``), its stamps moved by one offset. The output that answers the step
 is the one stamped like it (``match: stamp``) or the first after the step's inputs
 (``match: next``); a step without one within the spec's ``timeout_s`` fails the
 candidate, naming the topic, the stamp and what the node does publish. The command is
@@ -19,6 +21,7 @@ candidate (:meth:`LockstepReplay.set_parameters`).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 import os
@@ -79,7 +82,15 @@ RELIABLE = QoSProfile(
 # spec's timeout_s, at most FIRST_STEP_TIMEOUT_S (and never less than timeout_s).
 FIRST_STEP_TIMEOUT_S = 30.0
 FIRST_STEP_FACTOR = 6.0
-RESEND_AFTER_S = 0.5  # the first step of a young connection is sent again after this
+# The first step of a young connection is sent again after this long without an answer
+# (a first message lost); long enough that a node slow to answer its first step (imports,
+# compiles) is not sent it twice: a node that keeps state would see it twice.
+RESEND_AFTER_S = 2.0
+# Every section starts at this clock time (1000 s; its lanes may be stamped before it):
+# from one section to the next time jumps back, so a node that resets its state when
+# time jumps back (a new drive) does, and every candidate sees the same stamps.
+CLOCK_ORIGIN_NS = 1000 * 1_000_000_000
+STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"  # a spec's output.status
 LANE_ACK_TIMEOUT_S = 5.0
 # rclpy's C++ EventsExecutor: several times less overhead per wait than the Python
 # SingleThreadedExecutor, which rebuilt its wait set at every spin_once.
@@ -170,6 +181,12 @@ class LockstepReplay(Node):
         self.create_subscription(
             self._output_cls, spec.output.topic, self._on_output, RELIABLE, raw=True
         )
+        self._refusals: dict[int, str] = {}  # stamp -> the message of a status not OK
+        if spec.output.status is not None:
+            self.create_subscription(
+                message_class(STATUS_TYPE), spec.output.status, self._on_status, RELIABLE,
+                raw=True,
+            )  # fmt: skip
         self.node_fqn = f"{namespace.rstrip('/')}/{spec.node}"
         self._planner_parameters_client = AsyncParameterClient(self, self.node_fqn)
         self._executor = make_executor(REPLAY_EXECUTOR, context=context)
@@ -179,6 +196,7 @@ class LockstepReplay(Node):
         self._clock_msg = self._clock_message()
         self.process: NodeProcess | None = None
         self._published_lane: tuple[str, int] | None = None
+        self._offset_ns = 0  # the section's stamps moved onto the clock origin
         self._warned_slow_ack = False
         self.young = True  # no step answered since the node (re)started
 
@@ -195,6 +213,18 @@ class LockstepReplay(Node):
     def _on_output(self, data: bytes) -> None:
         self._arrivals += 1
         self._outputs.append((self._arrivals, data))
+
+    def _on_status(self, data: bytes) -> None:
+        try:
+            msg: Any = CDR_TYPESTORE.deserialize_cdr(data, STATUS_TYPE)
+        except Exception:  # not a status array: the output decides the step
+            return
+        stamp = msg.header.stamp
+        for status in msg.status:
+            if int(status.level) != 0:  # diagnostic_msgs/DiagnosticStatus.OK
+                self._refusals[int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)] = str(
+                    status.message
+                )
 
     def spin_for(self, seconds: float) -> None:
         self._executor.spin_once(timeout_sec=max(0.0, seconds))
@@ -299,10 +329,10 @@ class LockstepReplay(Node):
             points = lane_in_vehicle_frame(
                 geometry.lane(lane), motion.x_m, motion.y_m, motion.yaw_rad
             )
-            stamp_ns = int(geometry.lane_stamps[lane])
+            stamp_ns = int(geometry.lane_stamps[lane]) + self._offset_ns
             data = self._writer.path(stamp_ns, points[:, :2], points[:, 2], BASE_FRAME, "lane")
         else:
-            data = self._lanes(geometry, lane)
+            data = self._lanes(geometry, lane, self._offset_ns)
         self._lane_pub.publish(data)
         started = time.monotonic()
         acknowledged = self._lane_pub.wait_for_all_acked(Duration(seconds=LANE_ACK_TIMEOUT_S))
@@ -326,9 +356,12 @@ class LockstepReplay(Node):
 
     def _publish_step(self, section: PreparedSection, k: int, state: NDArray[np.float64]) -> Any:
         motion, accel, arc, speeds = vehicle_inputs(section, k, state)
-        stamp_ns = int(motion.stamp_ns)
+        stamp_ns = int(motion.stamp_ns) + self._offset_ns  # on the clock origin
+        motion = dataclasses.replace(motion, stamp_ns=stamp_ns)
+        accel = dataclasses.replace(accel, stamp_ns=stamp_ns)
         self._publish_lane(section, k, motion)
         self._outputs.clear()
+        self._refusals.clear()
         self._odom_pub.publish(self._writer.odometry(stamp_ns, motion))
         if self._accel_pub is not None:
             self._accel_pub.publish(self._writer.accel(stamp_ns, accel))
@@ -390,6 +423,9 @@ class LockstepReplay(Node):
             msg = self._matching(stamp_ns)
             if msg is not None:
                 break
+            refused = self._refusals.get(stamp_ns)
+            if refused is not None:
+                raise CandidateFailedError(f"{where}: the planner made no plan: {refused}")
             now = time.monotonic()
             if now > deadline:
                 self.check_alive(where)
@@ -421,8 +457,10 @@ class LockstepReplay(Node):
     def run_section(
         self, section: PreparedSection, converter: Converter, rows: int | None = None
     ) -> ClosedLoopResult:
-        """The closed loop of one section with the node planning every step."""
+        """The closed loop of one section with the node planning every step, its first
+        row at :data:`CLOCK_ORIGIN_NS` (every stamp it sends moved by the same offset)."""
         self._published_lane = None
+        self._offset_ns = CLOCK_ORIGIN_NS - int(section_geometry(section).row_stamps[0])
         return run_commanded_loop(
             section, lambda k, state: self.step(section, k, state, converter), rows
         )

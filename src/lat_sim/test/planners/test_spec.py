@@ -30,7 +30,7 @@ planner:
   command: [ros2, run, my_pkg, my_planner]
   node: my_planner
   inputs: {odometry: odom, lane: lane, lane_frame: vehicle, accel: accel}
-  output: {topic: cmd, type: geometry_msgs/msg/TwistStamped, match: next}
+  output: {topic: cmd, type: geometry_msgs/msg/TwistStamped, match: next, status: diag}
   parameters:
     gain: {min: 0.1, max: 10.0, scale: log}
     lookahead: {}
@@ -60,7 +60,7 @@ def test_a_typical_spec_is_read_whole(tmp_path: Path) -> None:
     assert spec.node == "my_planner"
     assert spec.inputs.lane_frame is LaneFrame.VEHICLE
     assert (spec.inputs.accel, spec.inputs.longitudinal_plan) == ("accel", None)
-    assert spec.output.match is OutputMatch.NEXT
+    assert spec.output.match is OutputMatch.NEXT and spec.output.status == "diag"
     assert spec.parameters["gain"].scale is Scale.LOG
     assert (spec.parameters["lookahead"].low, spec.parameters["lookahead"].high) == (None, None)
     assert spec.fixed == {"debug": False}
@@ -73,9 +73,11 @@ def test_defaults_where_the_spec_is_silent() -> None:
     for key in ("fixed", "reset", "timeout_s"):
         del planner[key]
     del planner["output"]["match"]
+    del planner["output"]["status"]
     del planner["inputs"]["lane_frame"]
     spec = parse_spec(document, "s", is_known_output_type)
     assert spec.output.match is OutputMatch.STAMP and spec.inputs.lane_frame is LaneFrame.ODOM
+    assert spec.output.status is None
     assert spec.reset is Reset.CLOCK and spec.timeout_s == 5.0 and spec.fixed == {}
 
 

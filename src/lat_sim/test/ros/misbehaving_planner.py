@@ -5,6 +5,8 @@
 * ``not_finite``: answers with angular.z = NaN;
 * ``crash``: exits with status 3 at the ``crash_after``-th odom it gets;
 * ``wrong_stamp``: answers stamped one second late;
+* ``no_plan``: answers with an ERROR status on ``status`` (DiagnosticArray, stamped like
+  the odom), no command, as this project's planner does when its QP fails;
 * ``stateful``: like ``good``, its curvature growing with every odom it ever got (state
   kept across sections: a second replay of a section differs from the first).
 
@@ -19,6 +21,7 @@ import os
 import sys
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -41,6 +44,7 @@ class MisbehavingPlanner(Node):
         self.add_on_set_parameters_callback(self._check)
         self._odoms = 0
         self._pub = self.create_publisher(TwistStamped, "cmd", 10)
+        self._status = self.create_publisher(DiagnosticArray, "status", 10)
         self.create_subscription(Path, "lane", lambda msg: None, 10)
         self.create_subscription(Odometry, "odom", self._on_odom, 10)
 
@@ -54,6 +58,16 @@ class MisbehavingPlanner(Node):
         self._odoms += 1
         mode = self.get_parameter("mode").value
         if mode == "silent":
+            return
+        if mode == "no_plan":
+            array = DiagnosticArray()
+            array.header.stamp = msg.header.stamp
+            array.status = [
+                DiagnosticStatus(
+                    level=DiagnosticStatus.ERROR, name="misbehaving", message="QP failed"
+                )
+            ]
+            self._status.publish(array)
             return
         if mode == "crash" and self._odoms >= self.get_parameter("crash_after").value:
             os._exit(3)

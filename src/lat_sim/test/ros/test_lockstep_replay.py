@@ -25,7 +25,9 @@ def dcfp() -> Any:
     return DesiredCostFunctionParameters(*SET_A)
 
 
-def _spec(tmp_path: Path, mode: str, timeout_s: float = 1.0, **more: object) -> Any:
+def _spec(
+    tmp_path: Path, mode: str, timeout_s: float = 1.0, status: str = "", **more: object
+) -> Any:
     from lat_sim.planners.converters import is_known_output_type
     from lat_sim.planners.spec import load_spec
 
@@ -39,7 +41,9 @@ def _spec(tmp_path: Path, mode: str, timeout_s: float = 1.0, **more: object) -> 
         f"  command: {command!r}\n"
         "  node: misbehaving\n"
         "  inputs: {odometry: odom, lane: lane}\n"
-        "  output: {topic: cmd, type: geometry_msgs/msg/TwistStamped}\n"
+        "  output: {topic: cmd, type: geometry_msgs/msg/TwistStamped"
+        + (f", status: {status}" if status else "")
+        + "}\n"
         "  parameters: {gain: {}}\n"
         f"  timeout_s: {timeout_s}\n"
     )
@@ -181,3 +185,17 @@ def test_the_stateful_check_warns_and_names_reset_restart(
     assert "`reset: restart`" in warning
     good = session_of(_spec(tmp_path, "good"))
     assert good.state_warning([comma_section.first_rows(40)], dcfp) is None
+
+
+def test_a_status_that_is_not_ok_fails_the_step_at_once(
+    tmp_path: Path, session_of: Any, comma_section: Any, dcfp: Any
+) -> None:
+    import time
+
+    from lat_sim.planners.failures import CandidateFailedError
+
+    session = session_of(_spec(tmp_path, "no_plan", timeout_s=5.0, status="status"))
+    started = time.monotonic()
+    with pytest.raises(CandidateFailedError, match="step 0: the planner made no plan: QP failed"):
+        session.evaluate([comma_section], dcfp, rows=5)
+    assert time.monotonic() - started < 5.0  # not the step's timeout

@@ -14,6 +14,7 @@ planner:
     topic: lat_planner/trajectory
     type: trajectory_msgs/msg/JointTrajectory
     match: stamp
+    status: lat_planner/cycle_status        # a cycle without a plan fails its step at once
   parameters:                               # the tuner's box: log10 w in [-8, 8] around 1e4
     w_lateral_offset: {min: 1.0e-04, max: 1.0e+12, scale: log}
     w_heading: {min: 1.0e-04, max: 1.0e+12, scale: log}
