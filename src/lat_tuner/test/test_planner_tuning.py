@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 from lat_planner.weights import DesiredCostFunctionParameters
 from lat_sim.closed_loop.evaluation import Evaluation, SectionCost
+from lat_sim.closed_loop.ride_limits import LIMIT_NAMES, RideLimit
 from lat_sim.planners.converters import is_known_output_type
 from lat_sim.planners.failures import CandidateFailedError, NodeCrashedError
 from lat_sim.planners.spec import DeclaredParameter, ParameterKind, parse_spec, search_space
@@ -54,6 +55,14 @@ class FakeWorker:
 
     def state_warning(self, sections: Any, dcfp: Any) -> str | None:
         return None
+
+    def evaluate_with_figures(
+        self, sections: Any, dcfp: Any, values: Any = None
+    ) -> tuple[Evaluation, dict[str, float]]:
+        """J, and each figure ``gain`` times its place (lateral_jerk_rms = 3 gain)."""
+        evaluation = self.evaluate(sections, dcfp, values)
+        gain = dict(values or {"gain": 1.0})["gain"]
+        return evaluation, {name: gain * (i + 1) for i, name in enumerate(LIMIT_NAMES)}
 
     def evaluate(self, sections: Any, dcfp: Any, values: Any = None) -> Evaluation:
         values = dict(values or {"gain": 1.0, "points": 1})
@@ -157,3 +166,23 @@ def test_defaults_outside_the_ranges_are_refused(tmp_path: Path) -> None:
     }
     with pytest.raises(TunerError, match=r"defaults are outside the spec's ranges: gain=50\.0"):
         run_search(SPEC, [worker], SECTIONS, DCFP, 2, 1, tmp_path)
+
+
+def test_limits_rank_the_candidates_that_hold_them_first(tmp_path: Path) -> None:
+    # J is lowest at gain 10**0.5 = 3.16; lateral_jerk_rms = 3 gain <= 3 holds for gain <= 1
+    limit = RideLimit("lateral_jerk_rms", 3.0)
+    search = run_search(SPEC, [FakeWorker()], SECTIONS, DCFP, 15, 2, tmp_path, limits=[limit])
+    best = search.best
+    assert search.limits_held and best.violation == 0.0 and best.values["gain"] <= 1.0
+    held = [t.cost for t in search.trials if t.violation == 0.0 and t.cost is not None]
+    assert best.cost == min(held)
+    broken = [t for t in search.trials if t.violation]
+    assert broken and all(t.figures["lateral_jerk_rms"] > 3.0 for t in broken)
+
+
+def test_no_candidate_holding_the_limits_gives_the_least_violation(tmp_path: Path) -> None:
+    limit = RideLimit("lateral_jerk_rms", 0.01)  # 3 gain >= 0.3 always
+    search = run_search(SPEC, [FakeWorker()], SECTIONS, DCFP, 6, 2, tmp_path, limits=[limit])
+    assert not search.limits_held
+    violations = [t.violation for t in search.trials if t.violation is not None]
+    assert search.best.violation == min(violations) > 0
