@@ -196,6 +196,25 @@ def _range(name: str, entry: object, problems: list[str]) -> RangeSpec:
     return RangeSpec(lo, hi, scale)
 
 
+def _block(
+    spec: Mapping[str, Any],
+    name: str,
+    known: frozenset[str],
+    required: Sequence[str],
+    problems: list[str],
+) -> Mapping[str, Any]:
+    """The mapping ``spec[name]`` ({} if absent or not one), its unknown and missing keys
+    added to ``problems`` (missing ones only where the block is there at all)."""
+    block = spec.get(name) or {}
+    if not isinstance(block, Mapping):
+        problems.append(f"{name}: a mapping, got {block!r}")
+        return {}
+    problems += _unknown(block, known, f"{name}.")
+    if name in spec:
+        problems += [f"{name}.{key}: missing" for key in required if key not in block]
+    return block
+
+
 def parse_spec(
     document: object, source: str, known_output_type: Callable[[str], bool]
 ) -> PlannerSpec:
@@ -217,14 +236,7 @@ def parse_spec(
     node = spec.get("node", "")
     if "node" in spec and not (isinstance(node, str) and _NAME.match(node)):
         problems.append(f"node: {node!r} is not a node name")
-    inputs = spec.get("inputs") or {}
-    if not isinstance(inputs, Mapping):
-        problems.append(f"inputs: a mapping, got {inputs!r}")
-        inputs = {}
-    problems += _unknown(inputs, INPUT_KEYS, "inputs.")
-    for key in REQUIRED_INPUTS:
-        if key not in inputs and "inputs" in spec:
-            problems.append(f"inputs.{key}: missing")
+    inputs = _block(spec, "inputs", INPUT_KEYS, REQUIRED_INPUTS, problems)
     topics = {
         key: _topic(inputs[key], f"inputs.{key}", problems)
         for key in (*REQUIRED_INPUTS, *OPTIONAL_INPUTS)
@@ -233,14 +245,7 @@ def parse_spec(
     frame = LaneFrame.ODOM
     if "lane_frame" in inputs:
         frame = _enum(LaneFrame, inputs["lane_frame"], "inputs.lane_frame", problems)
-    output = spec.get("output") or {}
-    if not isinstance(output, Mapping):
-        problems.append(f"output: a mapping, got {output!r}")
-        output = {}
-    problems += _unknown(output, OUTPUT_KEYS, "output.")
-    for key in ("topic", "type"):
-        if key not in output and "output" in spec:
-            problems.append(f"output.{key}: missing")
+    output = _block(spec, "output", OUTPUT_KEYS, ("topic", "type"), problems)
     out_topic = _topic(output["topic"], "output.topic", problems) if "topic" in output else ""
     status = _topic(output["status"], "output.status", problems) if "status" in output else None
     out_type = output.get("type", "")
