@@ -43,6 +43,25 @@ START_TIMEOUT_S = 60.0
 _SESSIONS = itertools.count()
 
 
+_CONTEXTS: dict[int | None, Any] = {}
+_CONTEXTS_LOCK = threading.Lock()
+
+
+def shared_context(domain_id: int | None = None) -> Any:
+    """This process's rclpy context for the sessions of a domain, made once: every context
+    is a DDS participant, and a process that made one per session (a test session, a
+    long tuning with restarts) ran out of them (a fresh node then never appeared in the
+    graph). The lock-step Fast DDS profile is set before the first one."""
+    with _CONTEXTS_LOCK:
+        context = _CONTEXTS.get(domain_id)
+        if context is None or not context.ok():
+            use_lockstep_profiles()  # before the context's DDS participant exists
+            context = rclpy.context.Context()
+            rclpy.init(args=[], context=context, domain_id=domain_id)
+            _CONTEXTS[domain_id] = context
+        return context
+
+
 def worker_namespace(worker: int) -> str:
     """A namespace no other worker, run or user on this domain has."""
     return f"/lat_tuning_{os.getpid()}_{next(_SESSIONS)}_w{worker}"
@@ -69,9 +88,7 @@ class PlannerSession:
         self.converter = converter_for(spec.output.type_name)
         self.cancel = threading.Event()  # set by another thread: the replay stops
         self.crashes = 0  # restarts after a crash, in all
-        use_lockstep_profiles()  # before the context's DDS participant exists
-        self._context = rclpy.context.Context()
-        rclpy.init(args=[], context=self._context, domain_id=domain_id)
+        self._context = shared_context(domain_id)
         self.replay: LockstepReplay | None = None
         self._applied: dict[str, Any] = {}
         try:
@@ -241,10 +258,8 @@ class PlannerSession:
         )
 
     def close(self) -> None:
-        try:
-            self.stop_node()
-        finally:
-            rclpy.try_shutdown(context=self._context)
+        """Stop the node and remove the replay node (the process's context stays)."""
+        self.stop_node()
 
     def __enter__(self) -> PlannerSession:
         return self

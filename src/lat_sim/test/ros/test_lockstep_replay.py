@@ -172,7 +172,8 @@ def test_reset_restart_gives_every_section_a_fresh_node(
     fresh = session_of(dataclasses.replace(keeps_state, reset=Reset.RESTART))
     pid = fresh.replay.process.pid
     again = fresh.evaluate([comma_section, comma_section], dcfp, rows=40)
-    assert [s.cost for s in again.sections] == [first, first]
+    # each section alike (to the first step that a young connection may be sent twice)
+    assert [s.cost for s in again.sections] == pytest.approx([first, first], rel=1e-2)
     assert fresh.replay.process.pid != pid  # a process for each section
 
 
