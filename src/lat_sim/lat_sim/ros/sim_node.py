@@ -105,6 +105,7 @@ DIAGNOSTICS_MSGTYPE = CYCLE_STATUS.type_name
 CENTRELINE_TOPIC = "~/centreline"
 DEFAULT_TIMEOUT_S = 5.0
 STEP_ATTEMPTS = 3
+SERVICE_RETRY_S = 1.0  # a parameter request without an answer is sent again after this
 RESEND_AFTER_S = 2.0
 DEFAULT_CONNECT_TIMEOUT_S = 20.0
 
@@ -365,6 +366,19 @@ class SimNode(Node):
                 "without -p cycle_mode:=timer)"
             )
 
+    def _idempotent_call(self, call: Callable[[], Any], timeout_s: float) -> Any:
+        """``call()``'s future, asked again every ``SERVICE_RETRY_S`` until answered or
+        ``timeout_s``: on a young connection the first request or its response can be lost
+        (Fast DDS: "failed to send response (timeout)"), and a get or the same atomic set
+        is harmless twice."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            future = call()
+            wait = min(SERVICE_RETRY_S, max(0.0, deadline - time.monotonic()))
+            self._spinner.spin_until_future_complete(future, timeout_sec=wait)
+            if future.done() or time.monotonic() >= deadline:
+                return future
+
     def get_planner_parameters(
         self, names: Sequence[str], timeout_s: float, node_name: str | None = None
     ) -> dict[str, Any]:
@@ -375,8 +389,7 @@ class SimNode(Node):
             raise ReplayError(
                 f"planner node {node_name!r} has no parameter services within {timeout_s:g} s"
             )
-        future = client.get_parameters(list(names))
-        self._spinner.spin_until_future_complete(future, timeout_sec=timeout_s)
+        future = self._idempotent_call(lambda: client.get_parameters(list(names)), timeout_s)
         if not future.done() or future.result() is None:
             raise ReplayError(
                 f"planner node {node_name!r} did not answer get_parameters within {timeout_s:g} s"
@@ -421,10 +434,10 @@ class SimNode(Node):
             raise ReplayError(
                 f"planner node {node_name!r} has no parameter services within {timeout_s:g} s"
             )
-        future = client.set_parameters_atomically(
-            [Parameter(k, value=v) for k, v in values.items()]
+        parameters = [Parameter(k, value=v) for k, v in values.items()]
+        future = self._idempotent_call(
+            lambda: client.set_parameters_atomically(parameters), timeout_s
         )
-        self._spinner.spin_until_future_complete(future, timeout_sec=timeout_s)
         if not future.done() or future.result() is None:
             raise ReplayError(
                 f"planner node {node_name!r} did not answer set_parameters within {timeout_s:g} s"
