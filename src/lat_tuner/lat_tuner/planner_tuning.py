@@ -17,7 +17,6 @@ candidates in a row stop the run.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -202,7 +201,6 @@ class CandidateRunner:
         self.dcfp = dcfp
         self.figures = figures
         self._pool = ThreadPoolExecutor(max_workers=len(self.sessions))
-        self.cancel = threading.Event()
 
     def evaluate(
         self, session: CandidateEvaluator, values: Mapping[str, Any]

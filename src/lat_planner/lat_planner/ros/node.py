@@ -100,6 +100,7 @@ from lat_planner.ros.topics import CdrReader, stamp_to_ns
 from lat_planner.solvers import make_step_planner
 from lat_planner.stamps_and_frames import stamp_text
 from lat_planner.topic_table import INPUTS, CycleMode, Topic
+from lat_planner.weights import PlannerWeights
 
 NODE_NAME = "lat_planner"
 SUMMARY_PERIOD_S = 1.0  # the /diagnostics summary
@@ -174,7 +175,7 @@ class PlannerNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         return TransitionCallbackReturn.SUCCESS
 
-    def _guard_active(self) -> Any:
+    def _guard_active(self) -> tuple[PlannerParameters, PlannerWeights]:
         return self._guard.active
 
     def _input_callback(self, topic: Topic) -> Callable[[bytes], None]:
